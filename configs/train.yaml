@@ -1,0 +1,22 @@
+# siamtrack-train: compose a model, data, optimiser and trainer.
+#   siamtrack-train model=siamfc trainer.max_steps=300 data.seed=3
+defaults:
+  - model: siamfc
+  - data: synthetic
+  - optim: sgd
+  - trainer: default
+  - _self_
+  - optional experiment: null
+
+# Runs land in runs/<run_name>; give a fixed name to resume with trainer.resume=auto.
+run_name: ${model.family}_${now:%Y-%m-%d_%H-%M-%S}
+seed: 0
+
+hydra:
+  run:
+    dir: runs/${run_name}
+  sweep:
+    dir: runs/multirun_${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

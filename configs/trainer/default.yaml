@@ -1,0 +1,13 @@
+max_steps: 3000
+batch_size: 8
+precision: fp32        # fp32 | bf16 | fp16 (CUDA only)
+channels_last: false
+num_workers: 1
+log_every: 10
+val_every: 500
+ckpt_every: 500
+resume: null           # null | auto | path/to/step_XXXXXXXX.pt
+grad_clip: null
+device: auto           # auto | cpu | cuda | cuda:1
+progress: true
+images_every: 500

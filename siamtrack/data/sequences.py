@@ -1,0 +1,115 @@
+"""Synthetic evaluation clips: the pair renderer with smooth motion over time.
+
+Numpy + cv2 only, so ``siamtrack.eval`` can build the synthetic benchmark
+without torch. Clip ``i`` of a seed is a pure function of ``(seed, i)``; its
+random stream is distinct from the training pairs' (an extra stream tag), so
+a benchmark never replays training images.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from siamtrack.data import render
+from siamtrack.data.sequence import Sequence
+
+ATTRIBUTES = ("scale_variation", "aspect_change", "occlusion", "illumination", "fast_motion", "rotation",
+              "clutter", "distractors")
+_STREAM = 0x5E0  # keeps clip streams apart from pair streams with the same seed
+
+
+class _Mover:
+    """A point with smooth random-walk velocity that bounces inside a box."""
+
+    def __init__(self, rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray, speed: float):
+        self.rng, self.lo, self.hi, self.speed = rng, lo, hi, speed
+        self.pos = rng.uniform(lo + 0.2 * (hi - lo), hi - 0.2 * (hi - lo))
+        ang = rng.uniform(0, 2 * math.pi)
+        self.vel = speed * np.array([math.cos(ang), math.sin(ang)])
+
+    def step(self) -> np.ndarray:
+        self.vel = 0.9 * self.vel + 0.1 * self.rng.normal(0, self.speed, 2)
+        norm = np.linalg.norm(self.vel)
+        if norm > 1.5 * self.speed:
+            self.vel *= 1.5 * self.speed / norm
+        self.pos = self.pos + self.vel
+        for k in range(2):  # bounce off the walls
+            if self.pos[k] < self.lo[k] or self.pos[k] > self.hi[k]:
+                self.vel[k] = -self.vel[k]
+                self.pos[k] = np.clip(self.pos[k], self.lo[k], self.hi[k])
+        return self.pos
+
+
+def render_sequence(seed: int, index: int, length: int = 100, frame_size: tuple[int, int] = (288, 384),
+                    attribute_prob: float = 0.35) -> Sequence:
+    """Render clip ``index`` of stream ``seed``.
+
+    Each attribute of :data:`ATTRIBUTES` is switched on with probability
+    ``attribute_prob`` and changes how the clip is made (strong scale drift,
+    aspect drift, an occluder crossing the target, a lighting change, fast
+    motion, spinning, heavy clutter, moving look-alike distractors).
+
+    Returns:
+        A :class:`Sequence` with in-memory BGR frames and tight ground-truth
+        boxes (the whole target's extent, also while occluded).
+    """
+    rng = np.random.default_rng([seed, index, _STREAM])
+    attrs = tuple(a for a in ATTRIBUTES if rng.random() < attribute_prob)
+    fh, fw = frame_size
+    margin = 64
+    scene = render.background(rng, fh + 2 * margin, fw + 2 * margin,
+                              int(rng.integers(14, 30) if "clutter" in attrs else rng.integers(3, 10)))
+    size = math.exp(rng.uniform(math.log(24), math.log(64)))
+    aspect = math.exp(rng.uniform(math.log(0.5), math.log(2.0)))
+    target = render.random_sprite(rng, size * math.sqrt(aspect), size / math.sqrt(aspect))
+    lo, hi = np.array([0.15 * fw, 0.15 * fh]), np.array([0.85 * fw, 0.85 * fh])
+    mover = _Mover(rng, lo, hi, size * (0.25 if "fast_motion" in attrs else 0.05))
+    camera = _Mover(rng, np.zeros(2), np.full(2, 2.0 * margin), 0.6)
+
+    scale_amp = math.log(2.0) if "scale_variation" in attrs else math.log(1.1)
+    aspect_amp = math.log(1.6) if "aspect_change" in attrs else 0.0
+    spin = rng.choice([-1, 1]) * rng.uniform(1.5, 4.0) if "rotation" in attrs else 0.0
+    phase = rng.uniform(0, 2 * math.pi, 3)
+    period = rng.uniform(0.6, 1.5) * length
+
+    others = []  # (sprite, mover, angle) for distractors and the occluder
+    if "distractors" in attrs:
+        for _ in range(int(rng.integers(1, 4))):
+            d = render.random_sprite(rng, size * math.sqrt(aspect) * rng.uniform(0.8, 1.2),
+                                     size / math.sqrt(aspect) * rng.uniform(0.8, 1.2), target.texture_kind)
+            others.append((d, _Mover(rng, lo, hi, size * 0.06), rng.uniform(0, 360), None))
+    if "occlusion" in attrs:
+        t0 = int(rng.integers(length // 5, max(length // 5 + 1, length - length // 4)))
+        occ = render.random_sprite(rng, size * rng.uniform(0.8, 1.6), size * rng.uniform(0.8, 1.6))
+        others.append((occ, None, rng.uniform(0, 360), (t0, t0 + int(rng.integers(8, 20)))))
+
+    frames, boxes = [], []
+    for t in range(length):
+        wave = [math.sin(2 * math.pi * t / period + p) for p in phase]
+        centre = mover.step() if t else mover.pos
+        ox, oy = np.round(camera.step()).astype(int)
+        frame = scene[oy:oy + fh, ox:ox + fw].copy()
+        for sprite, m, angle, _window in others:
+            if m is not None:  # distractors go under the target; they may cross it
+                render.paste(frame, sprite, render.sprite_matrix(sprite, tuple(m.step()), (1, 1), angle))
+        s = math.exp(scale_amp * wave[0])
+        a = math.exp(aspect_amp * wave[1])
+        m_target = render.sprite_matrix(target, tuple(centre), (s * math.sqrt(a), s / math.sqrt(a)), spin * t)
+        box = render.paste(frame, target, m_target)
+        for sprite, m, angle, window in others:
+            if window is not None and window[0] <= t < window[1]:  # the occluder slides over the target
+                frac = (t - window[0]) / max(window[1] - window[0] - 1, 1)
+                pos = centre + np.array([(frac - 0.5) * 2.0 * size, 0.15 * size])
+                render.paste(frame, sprite, render.sprite_matrix(sprite, tuple(pos), (1, 1), angle))
+        if "illumination" in attrs:
+            frame = render.photometric(frame, math.exp(0.5 * wave[2]), 0.0)
+        frames.append(frame)
+        boxes.append(box if box is not None else np.full(4, np.nan))
+    return Sequence(name=f"synthetic_{seed}_{index:03d}", boxes=np.stack(boxes), attributes=attrs, frames=frames)
+
+
+def synthetic_benchmark(seed: int = 0, num_sequences: int = 20, length: int = 100) -> list[Sequence]:
+    """The synthetic one-pass benchmark: ``num_sequences`` clips of ``length`` frames."""
+    return [render_sequence(seed, i, length) for i in range(num_sequences)]

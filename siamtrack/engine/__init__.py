@@ -1,0 +1,1 @@
+"""Training engine: one trainer, family-specific tasks, checkpoints."""

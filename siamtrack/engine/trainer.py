@@ -1,0 +1,302 @@
+"""The one training loop every family plugs into through a :class:`~siamtrack.engine.tasks.Task`."""
+
+from __future__ import annotations
+
+import contextlib
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch.utils.data import DataLoader, Dataset
+from tqdm import tqdm
+
+from siamtrack.data.synthetic import worker_init
+from siamtrack.engine.checkpoint import checkpoint_path, find_latest, load_checkpoint, save_checkpoint
+from siamtrack.engine.sampler import StepBatchSampler
+from siamtrack.engine.tasks import Task, exponential_lr
+
+PRECISIONS = ("fp32", "bf16", "fp16")
+
+
+@dataclass
+class TrainerConfig:
+    """Loop settings (``configs/trainer/*.yaml``).
+
+    Attributes:
+        max_steps: Optimisation steps in the whole run (the schedule spans them).
+        batch_size: Pairs per step.
+        precision: ``fp32``, ``bf16`` (autocast; CPU or CUDA) or ``fp16`` (CUDA, with a gradient scaler).
+        channels_last: Run convolutions in NHWC memory format (faster with bf16 on CPU).
+        num_workers: DataLoader worker processes (0 renders in the training process).
+        log_every: Steps between TensorBoard scalars.
+        val_every: Steps between validations (0: only before and after training).
+        ckpt_every: Steps between checkpoints (one is always written at the end).
+        resume: ``None``, ``"auto"`` (newest good checkpoint of this run) or a path.
+        grad_clip: Max gradient norm, or ``None``.
+        device: ``auto`` (CUDA when available), ``cpu`` or ``cuda[:i]``.
+        progress: Show a tqdm bar.
+        images_every: Steps between TensorBoard image grids (0: never).
+    """
+
+    max_steps: int = 3000
+    batch_size: int = 8
+    precision: str = "fp32"
+    channels_last: bool = False
+    num_workers: int = 1
+    log_every: int = 10
+    val_every: int = 500
+    ckpt_every: int = 500
+    resume: str | None = None
+    grad_clip: float | None = None
+    device: str = "auto"
+    progress: bool = True
+    images_every: int = 500
+
+
+@dataclass
+class OptimConfig:
+    """SGD with SiamFC's log-spaced decay from ``lr`` to ``lr_end`` over the run.
+
+    Weight decay applies to conv/linear weights only (not to biases and BN
+    parameters), the usual practice; SiamFC's paper applies it to all.
+    """
+
+    lr: float = 1e-2
+    lr_end: float = 1e-5
+    momentum: float = 0.9
+    weight_decay: float = 5e-4
+
+
+def resolve_device(name: str) -> torch.device:
+    """``auto`` → CUDA when available, else CPU."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    return torch.device(name)
+
+
+class Trainer:
+    """Runs a task's steps with optimisers, schedule, precision, checkpoints and logging.
+
+    Args:
+        task: What to train and how its loss is computed.
+        train_set: Map-style dataset of training pairs.
+        val_set: Fixed held-out pairs (rendered once and kept in memory).
+        cfg: Loop settings.
+        optim: Optimiser settings.
+        run_dir: Folder for ``checkpoints/`` and ``tb/``.
+        config: The resolved run configuration, stored in every checkpoint.
+        seed: Seed of the batch order.
+    """
+
+    def __init__(self, task: Task, train_set: Dataset, val_set: Dataset | None, cfg: TrainerConfig,
+                 optim: OptimConfig, run_dir: str | Path, config: dict[str, Any], seed: int = 0):
+        if cfg.precision not in PRECISIONS:
+            raise ValueError(f"trainer.precision={cfg.precision!r}; expected one of {PRECISIONS}")
+        self.task, self.train_set, self.cfg, self.optim_cfg = task, train_set, cfg, optim
+        self.run_dir, self.config, self.seed = Path(run_dir), config, seed
+        self.device = resolve_device(cfg.device)
+        if cfg.precision == "fp16" and self.device.type != "cuda":
+            raise ValueError("trainer.precision=fp16 needs CUDA; use bf16 on CPU")
+        self.memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format
+        for module in task.modules().values():
+            module.to(self.device, memory_format=self.memory_format)
+        self.optimizers = {name: self._build_optimizer(params) for name, params in task.param_groups().items()}
+        decay = exponential_lr(optim.lr, optim.lr_end, cfg.max_steps)
+        self.schedulers = {n: torch.optim.lr_scheduler.LambdaLR(o, decay) for n, o in self.optimizers.items()}
+        self.scaler = torch.amp.GradScaler("cuda") if cfg.precision == "fp16" else None
+        self.val_batches = self._cache_val(val_set)
+        self.step = 0
+        self._writer = None
+
+    # ----------------------------------------------------------------- set-up
+    def _build_optimizer(self, params: list[torch.nn.Parameter]) -> torch.optim.Optimizer:
+        decay = [p for p in params if p.ndim > 1]
+        no_decay = [p for p in params if p.ndim <= 1]
+        groups = [{"params": decay, "weight_decay": self.optim_cfg.weight_decay},
+                  {"params": no_decay, "weight_decay": 0.0}]
+        return torch.optim.SGD(groups, lr=self.optim_cfg.lr, momentum=self.optim_cfg.momentum)
+
+    def _cache_val(self, val_set: Dataset | None) -> list[dict[str, torch.Tensor]]:
+        if val_set is None or len(val_set) == 0:
+            return []
+        loader = DataLoader(val_set, batch_size=self.cfg.batch_size, shuffle=False, num_workers=0)
+        return [self._to_device(b) for b in loader]
+
+    def _to_device(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        out = {}
+        for k, v in batch.items():
+            v = v.to(self.device, non_blocking=True)
+            out[k] = v.contiguous(memory_format=self.memory_format) if v.ndim == 4 else v
+        return out
+
+    def autocast(self) -> contextlib.AbstractContextManager:
+        """The forward-pass precision context (losses cast back to fp32 themselves)."""
+        if self.cfg.precision == "fp32":
+            return contextlib.nullcontext()
+        dtype = torch.bfloat16 if self.cfg.precision == "bf16" else torch.float16
+        return torch.autocast(self.device.type, dtype=dtype)
+
+    def _backward(self, loss: torch.Tensor, name: str) -> None:
+        opt = self.optimizers[name]
+        params = [p for g in opt.param_groups for p in g["params"]]
+        if self.scaler is not None:
+            self.scaler.scale(loss).backward()
+            self.scaler.unscale_(opt)
+        else:
+            loss.backward()
+        if self.cfg.grad_clip:
+            torch.nn.utils.clip_grad_norm_(params, self.cfg.grad_clip)
+        if self.scaler is not None:
+            self.scaler.step(opt)
+            self.scaler.update()
+        else:
+            opt.step()
+
+    @property
+    def writer(self):
+        """TensorBoard writer, created on first use."""
+        if self._writer is None:
+            from torch.utils.tensorboard import SummaryWriter
+
+            self._writer = SummaryWriter(str(self.run_dir / "tb"))
+        return self._writer
+
+    # ------------------------------------------------------------ checkpoints
+    def state(self) -> dict[str, Any]:
+        """Plain-data training state (what a checkpoint holds)."""
+        return {
+            "step": self.step,
+            "family": self.task.family,
+            "modules": {n: m.state_dict() for n, m in self.task.modules().items()},
+            "optimizers": {n: o.state_dict() for n, o in self.optimizers.items()},
+            "schedulers": {n: s.state_dict() for n, s in self.schedulers.items()},
+            "scaler": self.scaler.state_dict() if self.scaler is not None else None,
+            "config": self.config,
+            "rng_torch": torch.get_rng_state(),
+        }
+
+    def save(self) -> Path:
+        """Write ``checkpoints/step_<step>.pt`` atomically and return its path."""
+        return save_checkpoint(checkpoint_path(self.run_dir / "checkpoints", self.step), self.state())
+
+    def load(self, path: str | Path) -> None:
+        """Restore everything :meth:`state` saved."""
+        data = load_checkpoint(path, map_location=self.device)
+        for name, module in self.task.modules().items():
+            module.load_state_dict(data["modules"][name])
+        for name, opt in self.optimizers.items():
+            opt.load_state_dict(data["optimizers"][name])
+        for name, sched in self.schedulers.items():
+            sched.load_state_dict(data["schedulers"][name])
+        if self.scaler is not None and data.get("scaler"):
+            self.scaler.load_state_dict(data["scaler"])
+        torch.set_rng_state(data["rng_torch"].cpu())
+        self.step = int(data["step"])
+
+    def maybe_resume(self) -> None:
+        """Apply ``trainer.resume``: nothing, ``auto`` or an explicit checkpoint."""
+        resume = self.cfg.resume
+        if not resume:
+            return
+        path = find_latest(self.run_dir / "checkpoints") if resume == "auto" else Path(resume)
+        if path is None:
+            print(f"resume=auto: no checkpoint in {self.run_dir / 'checkpoints'}, starting from step 0")
+            return
+        self.load(path)
+        print(f"resumed from {path} at step {self.step}")
+
+    # ------------------------------------------------------------- validation
+    def validate(self) -> dict[str, float]:
+        """Average the task's per-sample validation values over the held-out pairs."""
+        if not self.val_batches:
+            return {}
+        modules = self.task.modules().values()
+        for m in modules:
+            m.eval()
+        sums: dict[str, float] = {}
+        count = 0
+        with torch.no_grad(), self.autocast():
+            for batch in self.val_batches:
+                for k, v in self.task.validate(batch).items():
+                    sums[k] = sums.get(k, 0.0) + float(v.float().sum())
+                count += batch["search"].shape[0]
+        for m in modules:
+            m.train()
+        return {k: v / count for k, v in sums.items()}
+
+    def _log_val(self, metrics: dict[str, float], bar: tqdm | None) -> None:
+        text = ", ".join(f"{k} {v:.4g}" for k, v in metrics.items())
+        (bar.write if bar is not None else print)(f"val @ step {self.step}: {text}")
+        for k, v in metrics.items():
+            self.writer.add_scalar(f"val/{k}", v, self.step)
+
+    def _log_images(self) -> None:
+        if not self.val_batches:
+            return
+        for m in self.task.modules().values():
+            m.eval()
+        for tag, img in self.task.images(self.val_batches[0]).items():
+            self.writer.add_images(f"images/{tag}", img.float().cpu(), self.step)
+        for m in self.task.modules().values():
+            m.train()
+
+    # ------------------------------------------------------------------- loop
+    def fit(self) -> dict[str, Any]:
+        """Train to ``max_steps`` and return the validation metrics before and after.
+
+        Raises:
+            NonFiniteLossError: when a loss is NaN/inf (nothing is saved for that step).
+        """
+        self.maybe_resume()
+        cfg = self.cfg
+        for m in self.task.modules().values():
+            m.train()
+        initial = self.validate()
+        if initial:
+            self._log_val(initial, None)
+        sampler = StepBatchSampler(len(self.train_set), cfg.batch_size, self.seed, self.step, cfg.max_steps)
+        loader = DataLoader(self.train_set, batch_sampler=sampler, num_workers=cfg.num_workers,
+                            worker_init_fn=worker_init if cfg.num_workers else None,
+                            # fork after cv2/OpenMP thread pools exist can deadlock the worker
+                            multiprocessing_context="spawn" if cfg.num_workers else None,
+                            pin_memory=self.device.type == "cuda")
+        bar = tqdm(total=cfg.max_steps, initial=self.step, disable=not cfg.progress, dynamic_ncols=True,
+                   desc=f"train {self.task.family}")
+        rate, last = None, time.perf_counter()
+        try:
+            for batch in loader:
+                batch = self._to_device(batch)
+                stats = self.task.train_step(batch, self.optimizers, self.autocast, self._backward, self.step)
+                for s in self.schedulers.values():
+                    s.step()
+                self.step += 1
+                now = time.perf_counter()
+                inst = cfg.batch_size / max(now - last, 1e-9)
+                rate = inst if rate is None else 0.9 * rate + 0.1 * inst
+                last = now
+                lr = self.schedulers[next(iter(self.schedulers))].get_last_lr()[0]
+                bar.update(1)
+                bar.set_postfix(loss=f"{stats.get('loss', float('nan')):.4f}", lr=f"{lr:.2e}",
+                                pairs_s=f"{rate:.1f}")
+                if self.step % cfg.log_every == 0:
+                    for k, v in stats.items():
+                        self.writer.add_scalar(f"train/{k}", v, self.step)
+                    self.writer.add_scalar("train/lr", lr, self.step)
+                    self.writer.add_scalar("train/pairs_per_s", rate, self.step)
+                if cfg.val_every and self.step % cfg.val_every == 0 and self.step < cfg.max_steps:
+                    self._log_val(self.validate(), bar)
+                if cfg.images_every and self.step % cfg.images_every == 0:
+                    self._log_images()
+                if cfg.ckpt_every and self.step % cfg.ckpt_every == 0 and self.step < cfg.max_steps:
+                    self.save()
+            final_path = self.save()
+            final = self.validate()
+            if final:
+                self._log_val(final, bar)
+        finally:
+            bar.close()
+            if self._writer is not None:
+                self._writer.close()
+        return {"initial": initial, "final": final, "checkpoint": str(final_path), "step": self.step}

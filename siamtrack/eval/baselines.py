@@ -1,0 +1,154 @@
+"""Reference trackers that need no model: the floor every learned tracker must beat.
+
+Both follow the tracker protocol of :mod:`siamtrack.runtime`:
+``init(frame, box)`` then ``update(frame) -> (box, score)``.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import cv2
+import numpy as np
+
+from siamtrack.geometry import box_center, validate_box
+
+__all__ = ["StaticTracker", "TemplateMatchingTracker", "BASELINES", "make_baseline"]
+
+
+def _to_gray(frame: np.ndarray) -> np.ndarray:
+    """``[H, W, 3]`` BGR or ``[H, W]`` uint8 frame → ``[H, W]`` uint8 grey."""
+    frame = np.asarray(frame)
+    if frame.dtype != np.uint8 or frame.ndim not in (2, 3) or (frame.ndim == 3 and frame.shape[2] != 3):
+        raise ValueError(f"frame must be [H, W, 3] (BGR) or [H, W] uint8, got {frame.shape} {frame.dtype}")
+    return frame if frame.ndim == 2 else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+
+
+def _patch(gray: np.ndarray, center: np.ndarray, width: int, height: int) -> np.ndarray:
+    """``[height, width]`` patch centred at a continuous-coordinate ``center``.
+
+    ``cv2.getRectSubPix`` puts pixel centres at integers while siamtrack puts
+    them at ``i + 0.5``, hence the half-pixel shift. Outside the frame it
+    replicates the border.
+    """
+    return cv2.getRectSubPix(gray, (width, height), (float(center[0]) - 0.5, float(center[1]) - 0.5))
+
+
+def _subpixel_offset(left: float, mid: float, right: float) -> float:
+    """Vertex of the parabola through three samples, relative to the middle one."""
+    denom = left - 2.0 * mid + right
+    if not np.isfinite(denom) or denom >= 0:  # not a strict maximum: keep the integer peak
+        return 0.0
+    return float(np.clip(0.5 * (left - right) / denom, -0.5, 0.5))
+
+
+class StaticTracker:
+    """Stays at the initial box forever; the score is always 0 (it knows nothing)."""
+
+    def __init__(self) -> None:
+        self._box: np.ndarray | None = None
+
+    def init(self, frame: np.ndarray, box) -> None:
+        """Remember ``box``.
+
+        Args:
+            frame: ``[H, W, 3]`` uint8 BGR (only checked).
+            box: ``(x, y, w, h)`` initial target box.
+        """
+        _to_gray(frame)
+        self._box = validate_box(box, "init box")
+
+    def update(self, frame: np.ndarray) -> tuple[np.ndarray, float]:
+        """Return the initial box.
+
+        Returns:
+            ``([4] float64 xywh, score)``.
+        """
+        if self._box is None:
+            raise RuntimeError("StaticTracker.update called before init")
+        return self._box.copy(), 0.0
+
+
+class TemplateMatchingTracker:
+    """Normalised cross-correlation of the first-frame template, fixed size.
+
+    Each frame, the initial grey template is matched (``TM_CCOEFF_NORMED``) in a
+    window ``search_factor`` times the target size centred on the last position;
+    the peak, refined to sub-pixel with a parabola, is the new centre. The box
+    size never changes and the template is never updated.
+
+    Args:
+        search_factor: Search window side relative to the target side (> 1);
+            the target can move at most ``(search_factor - 1) / 2`` target sizes
+            per frame.
+    """
+
+    def __init__(self, search_factor: float = 2.0) -> None:
+        if not search_factor > 1.0:
+            raise ValueError(f"search_factor must be > 1, got {search_factor}")
+        self.search_factor = float(search_factor)
+        self._template: np.ndarray | None = None
+        self._box: np.ndarray | None = None
+
+    def init(self, frame: np.ndarray, box) -> None:
+        """Cut the template out of ``frame``.
+
+        Args:
+            frame: ``[H, W, 3]`` uint8 BGR.
+            box: ``(x, y, w, h)`` initial target box.
+        """
+        gray = _to_gray(frame)
+        self._box = validate_box(box, "init box")
+        tw, th = (max(1, int(round(s))) for s in self._box[2:])
+        self._template = _patch(gray, box_center(self._box), tw, th)
+
+    def update(self, frame: np.ndarray) -> tuple[np.ndarray, float]:
+        """Locate the template near its last position.
+
+        Args:
+            frame: ``[H, W, 3]`` uint8 BGR.
+
+        Returns:
+            ``([4] float64 xywh, score)``; the score is the peak correlation in ``[-1, 1]``.
+        """
+        if self._template is None or self._box is None:
+            raise RuntimeError("TemplateMatchingTracker.update called before init")
+        gray = _to_gray(frame)
+        th, tw = self._template.shape
+        # At least one pixel of slack per side so the response has a neighbourhood to refine in.
+        ww = max(tw + 2, int(round(self.search_factor * tw)))
+        wh = max(th + 2, int(round(self.search_factor * th)))
+        center = box_center(self._box)
+        window = _patch(gray, center, ww, wh)
+        response = cv2.matchTemplate(window, self._template, cv2.TM_CCOEFF_NORMED)
+        # A flat window or template gives 0/0; treat it as "no match" rather than a peak.
+        response = np.nan_to_num(response, nan=-1.0, posinf=-1.0, neginf=-1.0)
+        py, px = np.unravel_index(int(np.argmax(response)), response.shape)
+        score = float(response[py, px])
+        dx = _subpixel_offset(*response[py, px - 1: px + 2]) if 0 < px < response.shape[1] - 1 else 0.0
+        dy = _subpixel_offset(*response[py - 1: py + 2, px]) if 0 < py < response.shape[0] - 1 else 0.0
+        # Window origin in the image is center − (ww, wh) / 2; the template's centre sits
+        # (tw, th) / 2 past the match's top-left corner.
+        new_center = center + np.array([px + dx + (tw - ww) / 2.0, py + dy + (th - wh) / 2.0])
+        self._box = np.concatenate([new_center - self._box[2:] / 2.0, self._box[2:]])
+        return self._box.copy(), score
+
+
+#: Baselines by the names the eval CLI accepts.
+BASELINES: dict[str, Callable[..., object]] = {
+    "ncc": TemplateMatchingTracker,
+    "static": StaticTracker,
+}
+
+
+def make_baseline(name: str, **kwargs) -> object:
+    """Build a baseline tracker by name (``"ncc"`` or ``"static"``).
+
+    Raises:
+        ValueError: for an unknown name.
+    """
+    try:
+        factory = BASELINES[name]
+    except KeyError:
+        raise ValueError(f"unknown baseline {name!r}; choose from {sorted(BASELINES)}") from None
+    return factory(**kwargs)

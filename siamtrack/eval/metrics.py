@@ -1,0 +1,304 @@
+"""One-pass evaluation metrics (OTB / GOT-10k toolkit conventions), numpy only.
+
+Conventions (see DESIGN.md, "Metrics"):
+
+* Boxes are ``(x, y, w, h)`` in continuous coordinates; IoU has no ``+1``
+  (:func:`siamtrack.geometry.iou_xywh`).
+* Frame 0 is the initialisation: its prediction is replaced by the ground truth
+  and it counts as a perfect frame, as in the GOT-10k toolkit.
+* Success curve: fraction of frames with IoU **strictly greater** than each of
+  21 thresholds in ``[0, 1]``; AUC is the mean of that curve.
+* Precision curve: fraction of frames with centre error **at most** each of
+  ``0 … 50`` pixels; precision@20 is the 20-pixel point.
+* A frame whose ground-truth row contains NaN (target absent or unannotated) is
+  left out of every average and counted in ``num_excluded``.
+* Over a benchmark, curves are computed per sequence and then averaged, so every
+  sequence weighs the same whatever its length.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from typing import Iterable
+
+import numpy as np
+
+from siamtrack.geometry import box_center, iou_xywh
+
+__all__ = [
+    "SUCCESS_THRESHOLDS",
+    "PRECISION_THRESHOLDS",
+    "PRECISION_PIXELS",
+    "SUCCESS_IOU",
+    "iou_xywh",
+    "center_error",
+    "success_curve",
+    "success_auc",
+    "precision_curve",
+    "SequenceMetrics",
+    "AggregateMetrics",
+    "evaluate_sequence",
+    "aggregate",
+]
+
+#: IoU thresholds of the success plot (GOT-10k / OTB: 21 points in [0, 1]).
+SUCCESS_THRESHOLDS: np.ndarray = np.linspace(0.0, 1.0, 21)
+#: Centre-error thresholds of the precision plot, in pixels.
+PRECISION_THRESHOLDS: np.ndarray = np.arange(0, 51, dtype=np.float64)
+#: The precision reported in tables: centre error within this many pixels.
+PRECISION_PIXELS: float = 20.0
+#: The success rate reported in tables: IoU strictly above this value.
+SUCCESS_IOU: float = 0.5
+
+
+def center_error(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    """Euclidean distance between box centres.
+
+    Args:
+        pred: ``[T, 4]`` predicted ``(x, y, w, h)`` boxes.
+        gt: ``[T, 4]`` ground-truth boxes.
+
+    Returns:
+        ``[T]`` centre errors in pixels (NaN where either box has NaN).
+    """
+    diff = box_center(pred) - box_center(gt)
+    return np.hypot(diff[..., 0], diff[..., 1])
+
+
+def _as_1d(values: np.ndarray, what: str) -> np.ndarray:
+    arr = np.asarray(values, dtype=np.float64).reshape(-1)
+    if arr.size == 0:
+        raise ValueError(f"{what}: need at least one frame")
+    return arr
+
+
+def success_curve(ious: np.ndarray, thresholds: np.ndarray = SUCCESS_THRESHOLDS) -> np.ndarray:
+    """Fraction of frames whose IoU is strictly greater than each threshold.
+
+    Args:
+        ious: ``[T]`` per-frame IoU (valid frames only).
+        thresholds: ``[K]`` IoU thresholds.
+
+    Returns:
+        ``[K]`` success rates in ``[0, 1]``.
+    """
+    ious = _as_1d(ious, "success_curve")
+    # Strict ">" as in the OTB and GOT-10k toolkits: a frame at exactly 0.5 fails at 0.5.
+    return (ious[:, None] > np.asarray(thresholds, dtype=np.float64)[None, :]).mean(axis=0)
+
+
+def success_auc(curve: np.ndarray) -> float:
+    """Area under a success curve sampled at evenly spaced thresholds (its mean).
+
+    Args:
+        curve: ``[K]`` success rates.
+
+    Returns:
+        AUC in ``[0, 1]``.
+    """
+    return float(np.mean(_as_1d(curve, "success_auc")))
+
+
+def precision_curve(errors: np.ndarray, thresholds: np.ndarray = PRECISION_THRESHOLDS) -> np.ndarray:
+    """Fraction of frames whose centre error is at most each threshold.
+
+    Args:
+        errors: ``[T]`` per-frame centre errors in pixels (valid frames only).
+        thresholds: ``[K]`` pixel thresholds.
+
+    Returns:
+        ``[K]`` precisions in ``[0, 1]``.
+    """
+    errors = _as_1d(errors, "precision_curve")
+    return (errors[:, None] <= np.asarray(thresholds, dtype=np.float64)[None, :]).mean(axis=0)
+
+
+@dataclass
+class SequenceMetrics:
+    """Metrics of one tracker on one sequence.
+
+    Attributes:
+        name: Sequence name.
+        ious: ``[T]`` per-frame IoU; NaN on excluded frames.
+        errors: ``[T]`` per-frame centre error in pixels; NaN on excluded frames.
+        success: ``[K]`` success curve over ``success_thresholds``.
+        precision: ``[P]`` precision curve over ``precision_thresholds``.
+        auc: Success AUC (mean of ``success``).
+        precision20: Fraction of valid frames with centre error ≤ 20 px.
+        success_rate: Fraction of valid frames with IoU > 0.5.
+        mean_iou: Mean IoU over valid frames.
+        cle: Mean centre location error over valid frames, in pixels.
+        num_frames: Frames in the sequence, excluded ones included.
+        num_excluded: Frames left out because their ground truth is NaN.
+        success_thresholds: ``[K]`` IoU thresholds.
+        precision_thresholds: ``[P]`` pixel thresholds.
+    """
+
+    name: str
+    ious: np.ndarray
+    errors: np.ndarray
+    success: np.ndarray
+    precision: np.ndarray
+    auc: float
+    precision20: float
+    success_rate: float
+    mean_iou: float
+    cle: float
+    num_frames: int
+    num_excluded: int
+    success_thresholds: np.ndarray = field(default_factory=lambda: SUCCESS_THRESHOLDS.copy())
+    precision_thresholds: np.ndarray = field(default_factory=lambda: PRECISION_THRESHOLDS.copy())
+
+    def to_dict(self) -> dict:
+        """Plain-Python view (lists and floats), ready for JSON."""
+        return _plain(asdict(self))
+
+
+@dataclass
+class AggregateMetrics:
+    """Metrics of one tracker over a benchmark: per-sequence figures averaged.
+
+    Attributes:
+        success: ``[K]`` mean of the per-sequence success curves.
+        precision: ``[P]`` mean of the per-sequence precision curves.
+        auc: Mean of ``success`` (equals the mean per-sequence AUC).
+        precision20: Mean per-sequence precision@20.
+        success_rate: Mean per-sequence success rate (IoU > 0.5).
+        mean_iou: Mean per-sequence mean IoU.
+        cle: Mean per-sequence centre location error, in pixels.
+        num_sequences: Sequences averaged.
+        num_frames: Frames over all sequences, excluded ones included.
+        num_excluded: Frames excluded over all sequences.
+        success_thresholds: ``[K]`` IoU thresholds.
+        precision_thresholds: ``[P]`` pixel thresholds.
+    """
+
+    success: np.ndarray
+    precision: np.ndarray
+    auc: float
+    precision20: float
+    success_rate: float
+    mean_iou: float
+    cle: float
+    num_sequences: int
+    num_frames: int
+    num_excluded: int
+    success_thresholds: np.ndarray
+    precision_thresholds: np.ndarray
+
+    def to_dict(self) -> dict:
+        """Plain-Python view (lists and floats), ready for JSON."""
+        return _plain(asdict(self))
+
+
+def _plain(value):
+    """Recursively turn numpy arrays / scalars into lists and Python numbers."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _check_boxes(pred: np.ndarray, gt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    pred = np.array(pred, dtype=np.float64)  # a copy: frame 0 is overwritten below
+    gt = np.asarray(gt, dtype=np.float64)
+    if pred.ndim != 2 or pred.shape[1] != 4 or pred.shape != gt.shape or len(gt) == 0:
+        raise ValueError(f"pred and gt must both be [T, 4] with T >= 1, got {pred.shape} and {gt.shape}")
+    if np.isnan(gt[0]).any():
+        raise ValueError("ground truth of frame 0 (the initialisation) must not be NaN")
+    # A tracker must output a box on every frame; a silent NaN would otherwise count as a
+    # miss or vanish from averages depending on the metric, so refuse it loudly.
+    bad = np.flatnonzero(~np.isfinite(pred[1:]).all(axis=1)) + 1
+    if bad.size:
+        raise ValueError(f"predictions are not finite on frames {bad[:10].tolist()}"
+                         f"{' ...' if bad.size > 10 else ''}")
+    return pred, gt
+
+
+def evaluate_sequence(pred: np.ndarray, gt: np.ndarray, name: str = "",
+                      success_thresholds: np.ndarray = SUCCESS_THRESHOLDS,
+                      precision_thresholds: np.ndarray = PRECISION_THRESHOLDS) -> SequenceMetrics:
+    """One-pass metrics of one sequence.
+
+    Args:
+        pred: ``[T, 4]`` predicted ``(x, y, w, h)``; row 0 is replaced by ``gt[0]``.
+        gt: ``[T, 4]`` ground truth; rows containing NaN are excluded and counted.
+        name: Sequence name to carry along.
+        success_thresholds: ``[K]`` IoU thresholds.
+        precision_thresholds: ``[P]`` pixel thresholds.
+
+    Returns:
+        The sequence's :class:`SequenceMetrics`.
+
+    Raises:
+        ValueError: on mismatched shapes, NaN ground truth on frame 0 or
+            non-finite predictions.
+    """
+    pred, gt = _check_boxes(pred, gt)
+    pred[0] = gt[0]
+    valid = ~np.isnan(gt).any(axis=1)
+    ious = np.full(len(gt), np.nan)
+    errors = np.full(len(gt), np.nan)
+    ious[valid] = iou_xywh(pred[valid], gt[valid])
+    errors[valid] = center_error(pred[valid], gt[valid])
+    success = success_curve(ious[valid], success_thresholds)
+    return SequenceMetrics(
+        name=name,
+        ious=ious,
+        errors=errors,
+        success=success,
+        precision=precision_curve(errors[valid], precision_thresholds),
+        auc=success_auc(success),
+        precision20=float(np.mean(errors[valid] <= PRECISION_PIXELS)),
+        success_rate=float(np.mean(ious[valid] > SUCCESS_IOU)),
+        mean_iou=float(np.mean(ious[valid])),
+        cle=float(np.mean(errors[valid])),
+        num_frames=int(len(gt)),
+        num_excluded=int(np.count_nonzero(~valid)),
+        success_thresholds=np.asarray(success_thresholds, dtype=np.float64).copy(),
+        precision_thresholds=np.asarray(precision_thresholds, dtype=np.float64).copy(),
+    )
+
+
+def aggregate(results: Iterable[SequenceMetrics]) -> AggregateMetrics:
+    """Average per-sequence metrics over a benchmark (each sequence weighs the same).
+
+    Args:
+        results: Per-sequence metrics, all on the same thresholds.
+
+    Returns:
+        The benchmark's :class:`AggregateMetrics`.
+
+    Raises:
+        ValueError: if ``results`` is empty or the thresholds differ.
+    """
+    results = list(results)
+    if not results:
+        raise ValueError("aggregate: no sequences")
+    first = results[0]
+    for r in results[1:]:
+        if not (np.array_equal(r.success_thresholds, first.success_thresholds)
+                and np.array_equal(r.precision_thresholds, first.precision_thresholds)):
+            raise ValueError(f"aggregate: sequence {r.name!r} uses different thresholds")
+
+    def mean_of(attr: str) -> float:
+        return float(np.mean([getattr(r, attr) for r in results]))
+
+    success = np.mean([r.success for r in results], axis=0)
+    return AggregateMetrics(
+        success=success,
+        precision=np.mean([r.precision for r in results], axis=0),
+        auc=success_auc(success),
+        precision20=mean_of("precision20"),
+        success_rate=mean_of("success_rate"),
+        mean_iou=mean_of("mean_iou"),
+        cle=mean_of("cle"),
+        num_sequences=len(results),
+        num_frames=sum(r.num_frames for r in results),
+        num_excluded=sum(r.num_excluded for r in results),
+        success_thresholds=first.success_thresholds.copy(),
+        precision_thresholds=first.precision_thresholds.copy(),
+    )

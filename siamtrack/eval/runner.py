@@ -1,0 +1,147 @@
+"""Run trackers over sequences (one-pass evaluation) and score them.
+
+Trackers are judged only through the protocol below, so the same runner serves
+ONNX bundles (:func:`siamtrack.runtime.load_tracker`) and the baselines.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable, Iterable, Mapping, Protocol
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from siamtrack.data.sequence import Sequence
+from siamtrack.eval.metrics import AggregateMetrics, SequenceMetrics, aggregate, evaluate_sequence
+
+__all__ = ["Tracker", "RunResult", "BenchmarkResult", "run_sequence", "run_benchmark", "evaluate_trackers"]
+
+
+class Tracker(Protocol):
+    """What the runner needs from a tracker."""
+
+    def init(self, frame: np.ndarray, box) -> None:
+        """Start tracking ``box`` ``(x, y, w, h)`` in ``frame`` ``[H, W, 3]`` uint8 BGR."""
+
+    def update(self, frame: np.ndarray) -> tuple[np.ndarray, float]:
+        """Return the ``[4]`` ``(x, y, w, h)`` box in ``frame`` and a confidence score."""
+
+
+@dataclass
+class RunResult:
+    """Raw output of one tracker on one sequence.
+
+    Attributes:
+        boxes: ``[T, 4]`` float64 boxes; row 0 is the initial ground truth.
+        scores: ``[T]`` float64 scores; NaN on frame 0 (initialisation has none).
+        seconds: Time spent inside ``init`` and ``update`` only (frame loading excluded).
+        fps: Frames processed (``T``, initialisation included) per second.
+    """
+
+    boxes: np.ndarray
+    scores: np.ndarray
+    seconds: float
+    fps: float
+
+
+@dataclass
+class BenchmarkResult:
+    """One tracker over a benchmark.
+
+    Attributes:
+        sequences: Per-sequence metrics, in benchmark order.
+        runs: Per-sequence raw outputs, aligned with ``sequences``.
+        aggregate: Per-sequence curves averaged.
+        fps: Mean of the per-sequence FPS.
+    """
+
+    sequences: list[SequenceMetrics]
+    runs: list[RunResult]
+    aggregate: AggregateMetrics
+    fps: float
+
+
+def _timed(fn: Callable, *args):
+    start = time.perf_counter()
+    out = fn(*args)
+    return out, time.perf_counter() - start
+
+
+def run_sequence(tracker: Tracker, seq: Sequence) -> RunResult:
+    """Initialise ``tracker`` on frame 0 with the ground truth and track to the end.
+
+    Args:
+        tracker: A fresh tracker.
+        seq: The sequence; its ``boxes[0]`` must be a valid box.
+
+    Returns:
+        The :class:`RunResult`.
+
+    Raises:
+        ValueError: if the tracker returns something that is not a ``[4]`` box.
+    """
+    num = len(seq)
+    boxes = np.empty((num, 4), dtype=np.float64)
+    scores = np.full(num, np.nan)
+    boxes[0] = seq.boxes[0]
+    _, seconds = _timed(tracker.init, seq.frame(0), seq.boxes[0].copy())
+    for i in range(1, num):
+        frame = seq.frame(i)  # read before starting the clock: disk I/O is not the tracker's cost
+        (box, score), dt = _timed(tracker.update, frame)
+        seconds += dt
+        box = np.asarray(box, dtype=np.float64).reshape(-1)
+        if box.shape != (4,):
+            raise ValueError(f"sequence {seq.name!r} frame {i}: tracker returned a box of shape {box.shape}")
+        boxes[i] = box
+        scores[i] = float(score)
+    fps = num / seconds if seconds > 0 else float("inf")
+    return RunResult(boxes=boxes, scores=scores, seconds=seconds, fps=fps)
+
+
+def run_benchmark(make_tracker: Callable[[], Tracker], sequences: Iterable[Sequence],
+                  progress: bool = True, desc: str = "eval") -> BenchmarkResult:
+    """Run a fresh tracker on every sequence and score the results.
+
+    Args:
+        make_tracker: Builds a new tracker; called once per sequence so no state leaks.
+        sequences: The benchmark.
+        progress: Show a tqdm bar (on stderr).
+        desc: Label of the progress bar.
+
+    Returns:
+        The :class:`BenchmarkResult`.
+    """
+    sequences = list(sequences)
+    if not sequences:
+        raise ValueError("run_benchmark: no sequences")
+    metrics: list[SequenceMetrics] = []
+    runs: list[RunResult] = []
+    bar = tqdm(sequences, desc=desc, unit="seq", disable=not progress)
+    for seq in bar:
+        run = run_sequence(make_tracker(), seq)
+        runs.append(run)
+        metrics.append(evaluate_sequence(run.boxes, seq.boxes, name=seq.name))
+        bar.set_postfix(seq=seq.name, auc=f"{metrics[-1].auc:.3f}", fps=f"{run.fps:.0f}")
+    return BenchmarkResult(sequences=metrics, runs=runs, aggregate=aggregate(metrics),
+                           fps=float(np.mean([r.fps for r in runs])))
+
+
+def evaluate_trackers(trackers: Mapping[str, Callable[[], Tracker]], sequences: Iterable[Sequence],
+                      progress: bool = True) -> dict[str, BenchmarkResult]:
+    """Evaluate several named trackers on the same sequences.
+
+    Args:
+        trackers: Name → factory of fresh trackers (e.g. ``functools.partial(load_tracker, dir)``).
+        sequences: The benchmark (materialised once and shared by every tracker).
+        progress: Show tqdm bars.
+
+    Returns:
+        Name → :class:`BenchmarkResult`, in the order of ``trackers``.
+    """
+    if not trackers:
+        raise ValueError("evaluate_trackers: no trackers")
+    sequences = list(sequences)
+    return {name: run_benchmark(make, sequences, progress=progress, desc=name)
+            for name, make in trackers.items()}

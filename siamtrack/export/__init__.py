@@ -1,0 +1,1 @@
+"""Export trained networks to ONNX bundles for the runtime, with parity checks."""

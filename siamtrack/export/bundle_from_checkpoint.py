@@ -1,0 +1,50 @@
+"""Checkpoint → bundle, shared by ``siamtrack-export`` and the demo."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from siamtrack.data.synthetic import PairConfig, render_pair
+from siamtrack.export.model_io import load_model
+from siamtrack.export.onnx_export import DEFAULT_OPSET, ExportSpec, export_bundle
+from siamtrack.export.parity import ParityReport
+
+
+def spec_from_config(config: dict[str, Any], search_size: int | None = None,
+                     tracker_overrides: dict[str, Any] | None = None, opset: int = DEFAULT_OPSET,
+                     tolerance: float = 1e-4) -> ExportSpec:
+    """Export settings from a training run's resolved config."""
+    model_cfg, data_cfg = config["model"], config["data"]
+    unknown = set(tracker_overrides or {}) - set(model_cfg["tracker"])
+    if unknown:
+        raise KeyError(f"unknown tracker option(s) {sorted(unknown)}; valid: {sorted(model_cfg['tracker'])}")
+    return ExportSpec(
+        family=model_cfg["family"],
+        exemplar_size=int(data_cfg["exemplar_size"]),
+        search_size=int(search_size or data_cfg["search_size"]),
+        context=float(data_cfg.get("context", 0.5)),
+        input=dict(model_cfg["input"]),
+        tracker={**model_cfg["tracker"], **(tracker_overrides or {})},
+        opset=opset,
+        tolerance=tolerance,
+    )
+
+
+def synthetic_pair(spec: ExportSpec, seed: int = 12345) -> tuple[np.ndarray, np.ndarray]:
+    """A real rendered pair as model inputs ``([1,3,Z,Z], [1,3,S,S])`` float32 (raw 0..255 BGR)."""
+    pair = render_pair(seed, 0, PairConfig(exemplar_size=spec.exemplar_size, search_size=spec.search_size,
+                                           context=spec.context))
+    to_nchw = lambda img: img.transpose(2, 0, 1)[None].astype(np.float32)  # noqa: E731
+    return to_nchw(pair["exemplar"]), to_nchw(pair["search"])
+
+
+def export_checkpoint(checkpoint: str | Path, output: str | Path, search_size: int | None = None,
+                      tracker_overrides: dict[str, Any] | None = None, opset: int = DEFAULT_OPSET,
+                      tolerance: float = 1e-4) -> tuple[dict[str, Any], ParityReport]:
+    """Load a checkpoint, export its network as a bundle and check parity."""
+    model, config = load_model(checkpoint)
+    spec = spec_from_config(config, search_size, tracker_overrides, opset, tolerance)
+    return export_bundle(model, spec, output, real_pair=synthetic_pair(spec))

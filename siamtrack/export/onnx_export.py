@@ -1,0 +1,152 @@
+"""Write a bundle: ``template.onnx``, ``search.onnx`` and ``bundle.json``.
+
+The model is split into two pure graphs with no state on the network:
+``template_branch(z) -> kernel`` (run once at init) and
+``search_branch(x, kernel) -> response`` (run every frame, with a dynamic
+batch axis so all scales go in one call). The wrappers live here, not in the
+model code.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import onnx
+import torch
+from torch import nn
+
+import siamtrack
+from siamtrack.export.parity import ParityReport, check_parity
+from siamtrack.runtime.bundle import BUNDLE_FILE, FORMAT_VERSION, sha256_file
+
+DEFAULT_OPSET = 17
+
+
+class _TemplateGraph(nn.Module):
+    def __init__(self, model: nn.Module):
+        super().__init__()
+        self.model = model
+
+    def forward(self, exemplar: torch.Tensor) -> torch.Tensor:
+        return self.model.template_branch(exemplar)
+
+
+class _SearchGraph(nn.Module):
+    def __init__(self, model: nn.Module):
+        super().__init__()
+        self.model = model
+
+    def forward(self, search: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
+        return self.model.search_branch(search, kernel)
+
+
+@dataclass
+class ExportSpec:
+    """Everything about the export that is not the weights.
+
+    Attributes:
+        family: Model family recorded in the bundle.
+        exemplar_size: Exemplar crop side ``Z``.
+        search_size: Search crop side ``S`` at tracking time.
+        context: Context factor of the crops.
+        input: Normalisation block (layout, colour order, range, mean, std).
+        tracker: Tracker hyper-parameters.
+        opset: ONNX opset.
+        tolerance: Parity tolerance, relative to the torch output's max magnitude.
+    """
+
+    family: str
+    exemplar_size: int = 127
+    search_size: int = 255
+    context: float = 0.5
+    input: dict[str, Any] = field(default_factory=dict)
+    tracker: dict[str, Any] = field(default_factory=dict)
+    opset: int = DEFAULT_OPSET
+    tolerance: float = 1e-4
+
+
+def _tensor_spec(name: str, shape: list, dtype: str = "float32") -> dict[str, Any]:
+    return {"name": name, "shape": shape, "dtype": dtype}
+
+
+def _export_graph(module: nn.Module, args: tuple, path: Path, input_names: list[str], output_names: list[str],
+                  dynamic_axes: dict, opset: int) -> None:
+    # The TorchScript exporter handles the dynamic batch axis of these small conv graphs
+    # directly; its deprecation warning is not actionable for users.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        torch.onnx.export(module, args, str(path), input_names=input_names, output_names=output_names,
+                          dynamic_axes=dynamic_axes, opset_version=opset, dynamo=False, do_constant_folding=True)
+    onnx.checker.check_model(onnx.load(str(path)), full_check=True)
+
+
+def build_meta(model: nn.Module, spec: ExportSpec, kernel_shape: list[int]) -> dict[str, Any]:
+    """The ``bundle.json`` content, minus file hashes."""
+    r = model.response_size(spec.exemplar_size, spec.search_size)
+    return {
+        "format_version": FORMAT_VERSION,
+        "family": spec.family,
+        "siamtrack_version": siamtrack.__version__,
+        "opset": spec.opset,
+        "precision": "fp32",
+        "files": {},
+        "graphs": {
+            "template": {
+                "inputs": [_tensor_spec("exemplar", [1, 3, spec.exemplar_size, spec.exemplar_size])],
+                "outputs": [_tensor_spec("kernel", kernel_shape)],
+            },
+            "search": {
+                "inputs": [_tensor_spec("search", ["N", 3, spec.search_size, spec.search_size]),
+                           _tensor_spec("kernel", kernel_shape)],
+                "outputs": [_tensor_spec("response", ["N", 1, r, r])],
+            },
+        },
+        "input": dict(spec.input),
+        "geometry": {"exemplar_size": spec.exemplar_size, "search_size": spec.search_size,
+                     "total_stride": model.total_stride, "response_size": r, "context": spec.context},
+        "head": {"type": "score_map", "response_output": "response"},
+        "tracker": dict(spec.tracker),
+    }
+
+
+def export_bundle(model: nn.Module, spec: ExportSpec, output: str | Path,
+                  real_pair: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[dict[str, Any], ParityReport]:
+    """Export ``model`` as a bundle folder and verify it against PyTorch.
+
+    Args:
+        model: Network with ``template_branch``, ``search_branch``,
+            ``response_size`` and ``total_stride``.
+        spec: Sizes, normalisation, tracker settings, opset, tolerance.
+        output: Bundle folder (created; existing bundle files are replaced).
+        real_pair: Optional ``(exemplar [1,3,Z,Z], search [1,3,S,S])`` float32
+            inputs from real data, checked besides random inputs.
+
+    Returns:
+        ``(metadata written to bundle.json, parity report)``.
+
+    Raises:
+        ParityError: if onnxruntime and PyTorch disagree beyond ``spec.tolerance``
+            (``bundle.json`` is then not written, so the runtime refuses the folder).
+    """
+    out = Path(output)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / BUNDLE_FILE).unlink(missing_ok=True)  # never leave metadata pointing at new, unchecked graphs
+    model = model.eval().to("cpu", memory_format=torch.contiguous_format)
+    z = torch.zeros(1, 3, spec.exemplar_size, spec.exemplar_size)
+    x = torch.zeros(3, 3, spec.search_size, spec.search_size)
+    with torch.no_grad():
+        kernel = model.template_branch(z)
+    meta = build_meta(model, spec, list(kernel.shape))
+    _export_graph(_TemplateGraph(model), (z,), out / "template.onnx", ["exemplar"], ["kernel"], {}, spec.opset)
+    _export_graph(_SearchGraph(model), (x, kernel), out / "search.onnx", ["search", "kernel"], ["response"],
+                  {"search": {0: "N"}, "response": {0: "N"}}, spec.opset)
+    report = check_parity(model, out, meta, spec.tolerance, real_pair)
+    meta["files"] = {name: {"path": f"{name}.onnx", "sha256": sha256_file(out / f"{name}.onnx")}
+                     for name in ("template", "search")}
+    (out / BUNDLE_FILE).write_text(json.dumps(meta, indent=2) + "\n")
+    return meta, report

@@ -1,0 +1,92 @@
+"""onnxruntime-vs-PyTorch parity check run after every export."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import onnxruntime as ort
+import torch
+from torch import nn
+
+
+class ParityError(RuntimeError):
+    """Exported graphs disagree with the PyTorch model beyond the tolerance."""
+
+
+@dataclass
+class ParityCase:
+    """One comparison: the largest absolute and scale-relative differences."""
+
+    name: str
+    max_abs: float
+    max_rel: float
+
+
+@dataclass
+class ParityReport:
+    """All comparisons of one export."""
+
+    tolerance: float
+    cases: list[ParityCase] = field(default_factory=list)
+
+    @property
+    def worst_rel(self) -> float:
+        return max((c.max_rel for c in self.cases), default=0.0)
+
+    def __str__(self) -> str:
+        lines = [f"parity vs PyTorch (tolerance {self.tolerance:.0e} relative to the output's max |value|):"]
+        lines += [f"  {c.name:<26} max abs {c.max_abs:.3e}  max rel {c.max_rel:.3e}" for c in self.cases]
+        return "\n".join(lines)
+
+
+def _compare(name: str, ref: np.ndarray, got: np.ndarray) -> ParityCase:
+    if ref.shape != got.shape:
+        raise ParityError(f"{name}: onnxruntime output shape {got.shape} != PyTorch {ref.shape}")
+    diff = float(np.abs(ref - got).max())
+    scale = max(float(np.abs(ref).max()), 1e-12)
+    return ParityCase(name, diff, diff / scale)
+
+
+def check_parity(model: nn.Module, bundle_dir: str | Path, meta: dict, tolerance: float = 1e-4,
+                 real_pair: tuple[np.ndarray, np.ndarray] | None = None, seed: int = 0) -> ParityReport:
+    """Compare onnxruntime and PyTorch on random inputs and on a real pair, for N = 1 and 3.
+
+    Random inputs are uniform over the bundle's input range (two draws). The
+    real pair, when given, is checked with N = 1 and, padded with two random
+    crops, N = 3.
+
+    Raises:
+        ParityError: when any relative difference exceeds ``tolerance``.
+    """
+    bundle_dir = Path(bundle_dir)
+    tpl = ort.InferenceSession(str(bundle_dir / "template.onnx"), providers=["CPUExecutionProvider"])
+    sea = ort.InferenceSession(str(bundle_dir / "search.onnx"), providers=["CPUExecutionProvider"])
+    z_size = meta["geometry"]["exemplar_size"]
+    s_size = meta["geometry"]["search_size"]
+    lo, hi = meta["input"].get("range", [0, 255])
+    rng = np.random.default_rng(seed)
+
+    def rand(n: int, size: int) -> np.ndarray:
+        return rng.uniform(lo, hi, (n, 3, size, size)).astype(np.float32)
+
+    inputs = [("random#1", rand(1, z_size), rand(3, s_size)), ("random#2", rand(1, z_size), rand(3, s_size))]
+    if real_pair is not None:
+        z, x = (np.ascontiguousarray(a, dtype=np.float32) for a in real_pair)
+        inputs.append(("synthetic pair", z, np.concatenate([x, rand(2, s_size)])))
+    report = ParityReport(tolerance)
+    model = model.eval()
+    for name, z, x in inputs:
+        with torch.no_grad():
+            kernel_ref = model.template_branch(torch.from_numpy(z))
+        kernel = tpl.run(None, {"exemplar": z})[0]
+        report.cases.append(_compare(f"{name} template", kernel_ref.numpy(), kernel))
+        for n in (1, 3):
+            with torch.no_grad():
+                ref = model.search_branch(torch.from_numpy(x[:n]), kernel_ref).numpy()
+            got = sea.run(None, {"search": x[:n], "kernel": kernel})[0]
+            report.cases.append(_compare(f"{name} search N={n}", ref, got))
+    if report.worst_rel > tolerance:
+        raise ParityError(f"export failed the parity check:\n{report}")
+    return report

@@ -1,0 +1,1 @@
+"""Siamese tracker networks assembled from backbones and heads."""

@@ -1,0 +1,119 @@
+"""Inference backends: the two exported graphs behind one small interface.
+
+Trackers only ever talk to a :class:`Backend`, so the same tracking logic runs
+on onnxruntime (:class:`OrtBackend`, here) or on the PyTorch model before
+export (the torch adapter in ``siamtrack.export``) — which is what makes
+export parity testable end to end.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Protocol, Sequence, runtime_checkable
+
+import numpy as np
+import onnxruntime as ort
+
+from siamtrack.runtime.bundle import BundleError, require
+
+__all__ = ["Backend", "OrtBackend"]
+
+
+@runtime_checkable
+class Backend(Protocol):
+    """What a tracker needs from a model: the template and search graphs."""
+
+    def template(self, exemplar: np.ndarray) -> dict[str, np.ndarray]:
+        """Run the template branch once per initialisation.
+
+        Args:
+            exemplar: ``[1, 3, Z, Z]`` float32, already normalised as in
+                ``meta["input"]``.
+
+        Returns:
+            The template graph's outputs by name, e.g. ``{"kernel": [1, C, k, k]}``.
+        """
+        ...
+
+    def search(self, crops: np.ndarray, template_outputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Run the search branch on a batch of search crops.
+
+        Args:
+            crops: ``[N, 3, S, S]`` float32 normalised search crops (N scales).
+            template_outputs: What :meth:`template` returned.
+
+        Returns:
+            The search graph's outputs by name, e.g. ``{"response": [N, 1, R, R]}``.
+        """
+        ...
+
+
+class OrtBackend:
+    """:class:`Backend` on onnxruntime, reading ``template.onnx`` and ``search.onnx``.
+
+    The search graph is fed by name: the crop input (``graphs.search.inputs[0]``)
+    plus every template output whose name is also a search input, so bundles
+    with several template outputs (e.g. SiamRPN's cls and loc kernels) need no
+    code change.
+
+    Args:
+        bundle_dir: Bundle folder.
+        meta: Verified metadata from :func:`~siamtrack.runtime.bundle.load_bundle_meta`.
+        providers: onnxruntime execution providers; default ``["CPUExecutionProvider"]``.
+        threads: ``intra_op_num_threads`` for both sessions; ``None`` lets
+            onnxruntime choose (all cores).
+
+    Raises:
+        BundleError: if the graphs' input names do not match the metadata or a
+            search input can be fed from neither the crops nor the template outputs.
+    """
+
+    def __init__(self, bundle_dir: str | Path, meta: dict, providers: Sequence[str] | None = None,
+                 threads: int | None = None) -> None:
+        bundle_dir = Path(bundle_dir)
+        options = ort.SessionOptions()
+        if threads is not None:
+            if int(threads) < 1:
+                raise ValueError(f"threads must be >= 1 or None, got {threads}")
+            options.intra_op_num_threads = int(threads)
+        providers = list(providers) if providers else ["CPUExecutionProvider"]
+        self._template = self._session(bundle_dir, meta, "template", options, providers)
+        self._search = self._session(bundle_dir, meta, "search", options, providers)
+
+        self.exemplar_name: str = require(meta, "graphs.template.inputs")[0]["name"]
+        self.crop_name: str = require(meta, "graphs.search.inputs")[0]["name"]
+        self.template_output_names = [o.name for o in self._template.get_outputs()]
+        self.search_output_names = [o.name for o in self._search.get_outputs()]
+        template_inputs = [i.name for i in self._template.get_inputs()]
+        search_inputs = [i.name for i in self._search.get_inputs()]
+        if template_inputs != [self.exemplar_name]:
+            raise BundleError(f"template graph inputs {template_inputs} != [{self.exemplar_name!r}] "
+                              "named in bundle.json")
+        if self.crop_name not in search_inputs:
+            raise BundleError(f"search graph has no input {self.crop_name!r} (its inputs: {search_inputs})")
+        # Check the wiring once here rather than failing on the first frame.
+        self._fed_from_template = [n for n in search_inputs if n != self.crop_name]
+        unfed = [n for n in self._fed_from_template if n not in self.template_output_names]
+        if unfed:
+            raise BundleError(f"search graph inputs {unfed} are not template outputs "
+                              f"(template outputs: {self.template_output_names})")
+
+    @staticmethod
+    def _session(bundle_dir: Path, meta: dict, graph: str, options: ort.SessionOptions,
+                 providers: list[str]) -> ort.InferenceSession:
+        path = bundle_dir / require(meta, f"files.{graph}.path")
+        return ort.InferenceSession(str(path), sess_options=options, providers=providers)
+
+    def template(self, exemplar: np.ndarray) -> dict[str, np.ndarray]:
+        """See :meth:`Backend.template`."""
+        exemplar = np.ascontiguousarray(exemplar, dtype=np.float32)
+        outputs = self._template.run(None, {self.exemplar_name: exemplar})
+        return dict(zip(self.template_output_names, outputs))
+
+    def search(self, crops: np.ndarray, template_outputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """See :meth:`Backend.search`."""
+        feed = {self.crop_name: np.ascontiguousarray(crops, dtype=np.float32)}
+        for name in self._fed_from_template:
+            feed[name] = template_outputs[name]
+        outputs = self._search.run(None, feed)
+        return dict(zip(self.search_output_names, outputs))

@@ -1,0 +1,43 @@
+"""Frame validation at the runtime's boundary."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+__all__ = ["validate_frame"]
+
+_EXPECTED = "a [H, W, 3] uint8 BGR image (or [H, W] / [H, W, 1] uint8 grey)"
+
+
+def validate_frame(frame) -> np.ndarray:
+    """Check a frame and return it as ``[H, W, 3]`` uint8 BGR.
+
+    Trackers crop with cv2 and pad with the per-channel mean, which silently
+    does the wrong thing for a float or 16-bit frame, so those are rejected
+    here rather than converted with a guessed range.
+
+    Args:
+        frame: ``[H, W, 3]`` uint8 BGR, or grey ``[H, W]`` / ``[H, W, 1]`` uint8.
+
+    Returns:
+        ``[H, W, 3]`` uint8 C-contiguous BGR array (the input itself when it
+        already is one; grey frames are converted with ``cv2.COLOR_GRAY2BGR``).
+
+    Raises:
+        ValueError: for a non-array, an empty array, another dtype, another
+            number of dimensions or channels; the message says what was received.
+    """
+    if not isinstance(frame, np.ndarray):
+        raise ValueError(f"frame must be a numpy array, {_EXPECTED}; got {type(frame).__name__}")
+    if frame.size == 0:
+        raise ValueError(f"frame is empty (shape {frame.shape}); expected {_EXPECTED}")
+    if frame.dtype != np.uint8:
+        raise ValueError(f"frame has dtype {frame.dtype}, shape {frame.shape}; expected {_EXPECTED}")
+    if frame.ndim == 3 and frame.shape[2] == 1:
+        frame = frame[:, :, 0]
+    if frame.ndim == 2:
+        return cv2.cvtColor(np.ascontiguousarray(frame), cv2.COLOR_GRAY2BGR)
+    if frame.ndim != 3 or frame.shape[2] != 3:
+        raise ValueError(f"frame has shape {frame.shape}; expected {_EXPECTED}")
+    return np.ascontiguousarray(frame)

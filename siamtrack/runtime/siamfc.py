@@ -1,0 +1,342 @@
+"""SiamFC online tracking on a score map (Bertinetto et al. 2016), backend-agnostic.
+
+Used for every bundle whose ``head.type`` is ``"score_map"`` (SiamFC,
+SiamResNet22, the SN−DN ensemble, ALTO's generator …): the search graph
+returns one response map per search crop and the tracker does the rest.
+
+Per frame (:meth:`ScoreMapTracker.update`):
+
+1. crop ``N = scale_num`` search patches of side ``s_x · f_i``,
+   ``f_i = scale_step ** (i − (N − 1) / 2)``, around the previous centre and
+   run them through the search graph in one batch;
+2. upsample each ``[R, R]`` response to ``U = R · response_up`` (bicubic),
+   multiply the non-central scales by ``scale_penalty`` and keep the scale
+   with the highest peak;
+3. normalise that map (``− min``, ``/ sum``), blend it with a sum-1 Hann
+   window as ``(1 − wi) · resp + wi · window`` and take its argmax;
+4. map the peak to a displacement:
+   ``(peak − (U − 1) / 2) · total_stride / response_up`` search-crop pixels,
+   times ``s_x · f / search_size`` image pixels. ``(U − 1) / 2`` is the
+   geometric centre of the upsampled grid (135.5 for 17 · 16): cv2 maps the
+   centre of response cell ``j`` to upsampled index ``(j + 0.5) · up − 0.5``;
+5. damp the scale change: ``s ← s · ((1 − scale_lr) + scale_lr · f)``, clamp
+   ``s`` to ``[min_scale, max_scale]`` (relative to the initial size) and the
+   centre to the frame.
+
+Departures, all deliberate: a map that is flat after step 2 (nothing to
+normalise, e.g. a blank frame) leaves centre and size unchanged; an optional
+``tracker.subpixel`` key (default ``False``, i.e. as published) refines the
+integer argmax with a parabola, since with an even ``U`` an integer peak
+cannot sit on the geometric centre (a centred symmetric peak ties at 135/136
+and resolves a quarter crop pixel up-left).
+
+Boxes are ``(x, y, w, h)`` in the continuous coordinates of
+:mod:`siamtrack.geometry` (0-based, no +1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import cv2
+import numpy as np
+
+from siamtrack.geometry import box_center, context_sizes, crop_square, validate_box
+from siamtrack.runtime.backend import Backend
+from siamtrack.runtime.bundle import BundleError, require
+from siamtrack.runtime.frames import validate_frame
+from siamtrack.runtime.preprocess import InputTransform, mean_colour
+
+__all__ = ["ScoreMapParams", "ScoreMapTracker", "hann_window", "peak_to_displacement", "find_peak"]
+
+# Keeps the response normalisation finite when a map is flat (e.g. a blank frame).
+_EPS = 1e-12
+
+
+@dataclass(frozen=True)
+class ScoreMapParams:
+    """Geometry and hyper-parameters of score-map tracking, read from a bundle.
+
+    Attributes mirror ``meta["geometry"]``, ``meta["head"]`` and ``meta["tracker"]``.
+    ``min_scale``/``max_scale`` default to 0.2/5 (relative to the initial box);
+    ``subpixel`` (default ``False``, i.e. as published) refines the integer
+    peak of the upsampled map with a 3-point parabola per axis.
+    """
+
+    exemplar_size: int
+    search_size: int
+    total_stride: int
+    response_size: int
+    context: float
+    response_output: str
+    scale_num: int
+    scale_step: float
+    scale_penalty: float
+    scale_lr: float
+    window_influence: float
+    response_up: int
+    min_scale: float = 0.2
+    max_scale: float = 5.0
+    subpixel: bool = False
+
+    @classmethod
+    def from_meta(cls, meta: dict) -> "ScoreMapParams":
+        """Read and sanity-check the parameters.
+
+        Raises:
+            BundleError: for a missing key (named) or an out-of-range value.
+        """
+        geo = ("exemplar_size", "search_size", "total_stride", "response_size", "context")
+        trk = ("scale_num", "scale_step", "scale_penalty", "scale_lr", "window_influence", "response_up")
+        values = {k: require(meta, f"geometry.{k}") for k in geo}
+        values.update({k: require(meta, f"tracker.{k}") for k in trk})
+        values["response_output"] = require(meta, "head.response_output")
+        optional = {f.name: f.default for f in fields(cls) if f.name in ("min_scale", "max_scale", "subpixel")}
+        values.update({k: meta["tracker"].get(k, d) for k, d in optional.items()})
+        types = {f.name: f.type for f in fields(cls)}
+        cast = {"int": int, "float": float, "str": str, "bool": bool}
+        params = cls(**{k: cast[types[k]](v) for k, v in values.items()})
+        params._check()
+        return params
+
+    def _check(self) -> None:
+        problems = []
+        for name in ("exemplar_size", "search_size", "total_stride", "response_size", "scale_num",
+                     "response_up"):
+            if getattr(self, name) < 1:
+                problems.append(f"{name}={getattr(self, name)} must be >= 1")
+        if self.scale_step <= 0 or self.scale_penalty <= 0:
+            problems.append("scale_step and scale_penalty must be > 0")
+        if not 0.0 <= self.window_influence <= 1.0 or not 0.0 <= self.scale_lr <= 1.0:
+            problems.append("window_influence and scale_lr must lie in [0, 1]")
+        if not 0.0 < self.min_scale <= 1.0 <= self.max_scale:
+            problems.append(f"need 0 < min_scale <= 1 <= max_scale, got {self.min_scale}, {self.max_scale}")
+        if problems:
+            raise BundleError("bad score-map tracker parameters: " + "; ".join(problems))
+
+
+def hann_window(size: int) -> np.ndarray:
+    """``[size, size]`` float32 outer product of ``np.hanning(size)``, normalised to sum 1."""
+    h = np.hanning(size)
+    window = np.outer(h, h)
+    return (window / window.sum()).astype(np.float32)
+
+
+def find_peak(score: np.ndarray, subpixel: bool = False) -> np.ndarray:
+    """Location of the maximum of a 2-D map.
+
+    Args:
+        score: ``[U, U]`` map.
+        subpixel: Refine each axis with the vertex of the parabola through the
+            maximum and its two neighbours (skipped at the border).
+
+    Returns:
+        ``[2]`` float64 ``(row, col)``.
+    """
+    row, col = np.unravel_index(int(np.argmax(score)), score.shape)
+    peak = np.array([row, col], dtype=np.float64)
+    if subpixel:
+        for axis, line in ((0, score[:, col]), (1, score[row, :])):
+            i = int(peak[axis])
+            if 0 < i < len(line) - 1:
+                left, mid, right = (float(v) for v in line[i - 1:i + 2])
+                curvature = left - 2.0 * mid + right
+                if curvature < 0:  # a true local maximum; a flat top gives no information
+                    peak[axis] += 0.5 * (left - right) / curvature
+    return peak
+
+
+def peak_to_displacement(peak_rc: np.ndarray, upsampled_size: int, total_stride: int,
+                         response_up: int) -> np.ndarray:
+    """Displacement of the target in search-crop pixels for a peak of the upsampled map.
+
+    ``(peak − (U − 1) / 2) · total_stride / response_up``: the geometric centre
+    of the ``U × U`` grid means no motion, and one response cell equals
+    ``total_stride`` crop pixels.
+
+    Args:
+        peak_rc: ``[2]`` peak ``(row, col)`` on the upsampled map.
+        upsampled_size: ``U = R · response_up``.
+        total_stride: Network stride in crop pixels per response cell.
+        response_up: Upsampling factor.
+
+    Returns:
+        ``[2]`` float64 ``(dx, dy)`` in search-crop pixels.
+    """
+    centre = (upsampled_size - 1) / 2.0
+    d_rc = (np.asarray(peak_rc, dtype=np.float64) - centre) * total_stride / response_up
+    return d_rc[::-1].copy()
+
+
+class ScoreMapTracker:
+    """SiamFC-style tracker for any backend whose search graph returns a score map.
+
+    Args:
+        backend: Any object with the :class:`~siamtrack.runtime.backend.Backend`
+            interface (onnxruntime or the torch adapter).
+        meta: Bundle metadata (``input``, ``geometry``, ``head``, ``tracker`` blocks).
+
+    Raises:
+        BundleError: if the metadata lacks a needed key or holds a bad value.
+    """
+
+    def __init__(self, backend: Backend, meta: dict) -> None:
+        self.backend = backend
+        self.params = p = ScoreMapParams.from_meta(meta)
+        self.transform = InputTransform(require(meta, "input"))
+        n, z, s = p.scale_num, p.exemplar_size, p.search_size
+        self.scale_factors = p.scale_step ** (np.arange(n) - (n - 1) / 2.0)
+        # Only the scale(s) with factor 1 escape the penalty (the central one for odd N).
+        self._penalties = np.where(np.isclose(self.scale_factors, 1.0), 1.0,
+                                   p.scale_penalty).astype(np.float32)[:, None, None]
+        self.upsampled_size = p.response_size * p.response_up
+        self.window = hann_window(self.upsampled_size)
+        self._weighted_window = (p.window_influence * self.window).astype(np.float32)
+        # Preallocated per-frame buffers: crops are written in place by cv2.warpAffine.
+        self._exemplar_crop = np.empty((z, z, 3), np.uint8)
+        self._exemplar = np.empty((1, 3, z, z), np.float32)
+        self._crops = np.empty((n, s, s, 3), np.uint8)
+        self._search = np.empty((n, 3, s, s), np.float32)
+        self._upsampled = np.empty((n, self.upsampled_size, self.upsampled_size), np.float32)
+        self._template_outputs: dict[str, np.ndarray] | None = None
+        self._center = np.zeros(2)
+        self._base_size = np.ones(2)
+        self._base_s_x = 1.0
+        self._scale = 1.0
+
+    # ------------------------------------------------------------------ state
+    @property
+    def box(self) -> np.ndarray:
+        """Current ``[4]`` float64 ``(x, y, w, h)``."""
+        size = self._base_size * self._scale
+        return np.concatenate([self._center - size / 2.0, size])
+
+    @property
+    def search_side(self) -> float:
+        """Current search-crop side ``s_x`` in image pixels (central scale)."""
+        return self._base_s_x * self._scale
+
+    # ------------------------------------------------------------------- init
+    def init(self, frame: np.ndarray, box) -> None:
+        """Start tracking the target in ``box`` of ``frame``.
+
+        Args:
+            frame: ``[H, W, 3]`` uint8 BGR (grey accepted, see
+                :func:`~siamtrack.runtime.frames.validate_frame`).
+            box: ``(x, y, w, h)`` in image pixels; may extend past the border
+                but must overlap the frame.
+
+        Raises:
+            ValueError: for a bad frame, a box with non-positive size or
+                non-finite values, or a box wholly outside the frame.
+        """
+        frame = validate_frame(frame)
+        box = validate_box(box, "initial box")
+        height, width = frame.shape[:2]
+        x, y, w, h = box
+        if x >= width or y >= height or x + w <= 0 or y + h <= 0:
+            raise ValueError(f"initial box {box.tolist()} lies wholly outside the {width}x{height} frame")
+        p = self.params
+        self._center = box_center(box)
+        self._base_size = box[2:].copy()
+        self._scale = 1.0
+        s_z, self._base_s_x = context_sizes(w, h, p.context, p.exemplar_size, p.search_size)
+        crop_square(frame, tuple(self._center), s_z, p.exemplar_size, mean_colour(frame),
+                    out=self._exemplar_crop)
+        self.transform(self._exemplar_crop, out=self._exemplar[0])
+        outputs = self.backend.template(self._exemplar)
+        # Keep our own references: the exemplar buffer is reused at the next init.
+        self._template_outputs = dict(outputs)
+
+    # ----------------------------------------------------------------- update
+    def update(self, frame: np.ndarray) -> tuple[np.ndarray, float]:
+        """Locate the target in the next frame.
+
+        Args:
+            frame: ``[H, W, 3]`` uint8 BGR (grey accepted).
+
+        Returns:
+            ``(box, score)``: ``[4]`` float64 ``(x, y, w, h)`` and the raw
+            maximum of the chosen scale's response as the model produced it
+            (before upsampling, scale penalty, normalisation and window). Its
+            range is model-specific (SiamFC: an unbounded logit-like value), so
+            compare scores within one bundle only; it drops when the target is
+            lost or leaves the frame.
+
+        Raises:
+            RuntimeError: if called before :meth:`init`.
+            ValueError: for a bad frame.
+            FloatingPointError: if the backend returns a non-finite response.
+        """
+        if self._template_outputs is None:
+            raise RuntimeError("call init(frame, box) before update(frame)")
+        frame = validate_frame(frame)
+        p = self.params
+        sides = self.search_side * self.scale_factors
+        self._crop_search(frame, sides)
+        response = self._response(self.backend.search(self._search, self._template_outputs))
+        best, score = self._pick_scale(response)
+        score_map = self._upsampled[best]
+        # A flat map (e.g. a blank frame) says nothing about position or size: keep both.
+        if self._blend(score_map):
+            peak = find_peak(score_map, p.subpixel)
+            shift = peak_to_displacement(peak, self.upsampled_size, p.total_stride, p.response_up)
+            self._center += shift * sides[best] / p.search_size
+            self._update_scale(self.scale_factors[best])
+        height, width = frame.shape[:2]
+        np.clip(self._center, 0.0, (width, height), out=self._center)
+        return self.box, score
+
+    def _crop_search(self, frame: np.ndarray, sides: np.ndarray) -> None:
+        pad = mean_colour(frame)
+        centre = (float(self._center[0]), float(self._center[1]))
+        for i, side in enumerate(sides):
+            crop_square(frame, centre, float(side), self.params.search_size, pad, out=self._crops[i])
+            self.transform(self._crops[i], out=self._search[i])
+
+    def _response(self, outputs: dict[str, np.ndarray]) -> np.ndarray:
+        """The ``[N, R, R]`` float32 maps from the search outputs, shape-checked."""
+        name = self.params.response_output
+        if name not in outputs:
+            raise BundleError(f"search outputs {sorted(outputs)} lack head.response_output {name!r}")
+        response = np.asarray(outputs[name], dtype=np.float32)
+        n, r = self.params.scale_num, self.params.response_size
+        if response.shape != (n, 1, r, r):
+            raise BundleError(f"search output {name!r} has shape {response.shape}, expected "
+                              f"({n}, 1, {r}, {r}) from geometry.response_size and tracker.scale_num")
+        if not np.all(np.isfinite(response)):
+            raise FloatingPointError(f"backend returned a non-finite {name!r} map")
+        return response[:, 0]
+
+    def _pick_scale(self, response: np.ndarray) -> tuple[int, float]:
+        """Upsample every scale into ``self._upsampled``, penalise, return the best one.
+
+        Returns:
+            ``(index of the best scale, raw max of its [R, R] response)``.
+        """
+        size = (self.upsampled_size, self.upsampled_size)
+        for i in range(len(response)):
+            cv2.resize(response[i], size, dst=self._upsampled[i], interpolation=cv2.INTER_CUBIC)
+        self._upsampled *= self._penalties
+        best = int(np.argmax(self._upsampled.reshape(len(response), -1).max(axis=1)))
+        return best, float(response[best].max())
+
+    def _blend(self, score: np.ndarray) -> bool:
+        """Normalise ``score`` in place (− min, / sum) and add the weighted Hann window.
+
+        Returns:
+            ``False`` when the map is flat (nothing to normalise).
+        """
+        score -= score.min()
+        total = float(score.sum())
+        if total <= _EPS:
+            return False
+        score *= (1.0 - self.params.window_influence) / total
+        score += self._weighted_window
+        return True
+
+    def _update_scale(self, factor: float) -> None:
+        lr = self.params.scale_lr
+        self._scale *= (1.0 - lr) + lr * float(factor)
+        self._scale = float(np.clip(self._scale, self.params.min_scale, self.params.max_scale))
+

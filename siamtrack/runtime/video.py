@@ -1,0 +1,182 @@
+"""Reading frames from a video file or an image folder, and writing annotated video.
+
+numpy + cv2 only, so the tracking CLI and the evaluation code can share it
+without pulling in torch.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Iterator
+
+import cv2
+import numpy as np
+
+__all__ = ["IMAGE_EXTENSIONS", "FrameReader", "list_image_files", "draw_box", "VideoSink"]
+
+#: Image suffixes (lower case) recognised in a frame folder.
+IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
+
+#: Frame rate assumed when a source does not report one (image folders).
+DEFAULT_FPS = 30.0
+
+
+def _natural_key(path: Path) -> list:
+    # "frame2.jpg" before "frame10.jpg": datasets do not always zero-pad.
+    return [int(tok) if tok.isdigit() else tok.lower() for tok in re.split(r"(\d+)", path.name)]
+
+
+def list_image_files(folder: str | Path) -> list[Path]:
+    """Image files directly inside ``folder``, in natural (numeric-aware) order.
+
+    Raises:
+        FileNotFoundError: if ``folder`` does not exist.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise FileNotFoundError(f"frame folder {folder} does not exist")
+    files = [p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_EXTENSIONS]
+    return sorted(files, key=_natural_key)
+
+
+class FrameReader:
+    """Iterate ``[H, W, 3]`` uint8 BGR frames of a video file or an image folder.
+
+    Args:
+        source: Path to a video file (read with ``cv2.VideoCapture``) or to a
+            folder of images (sorted naturally by file name).
+
+    Raises:
+        FileNotFoundError: if ``source`` does not exist.
+        ValueError: if it holds no frames (empty folder, unreadable video).
+    """
+
+    def __init__(self, source: str | Path) -> None:
+        self.source = Path(source)
+        if not self.source.exists():
+            raise FileNotFoundError(f"input {self.source} does not exist (expected a video file "
+                                    "or a folder of images)")
+        self.is_folder = self.source.is_dir()
+        self.files: list[Path] = []
+        if self.is_folder:
+            self.files = list_image_files(self.source)
+            if not self.files:
+                raise ValueError(f"input folder {self.source} holds no images "
+                                 f"(looked for {', '.join(IMAGE_EXTENSIONS)})")
+            self.fps = DEFAULT_FPS
+            self._count = len(self.files)
+        else:
+            capture = self._open_capture()
+            fps = capture.get(cv2.CAP_PROP_FPS)
+            self.fps = float(fps) if fps and np.isfinite(fps) and fps > 0 else DEFAULT_FPS
+            self._count = max(int(capture.get(cv2.CAP_PROP_FRAME_COUNT)), 0)
+            ok, _ = capture.read()
+            capture.release()
+            if not ok:
+                raise ValueError(f"input video {self.source} has no readable frames")
+
+    def _open_capture(self) -> cv2.VideoCapture:
+        capture = cv2.VideoCapture(str(self.source))
+        if not capture.isOpened():
+            raise ValueError(f"cannot open {self.source} as a video (and it is not a folder)")
+        return capture
+
+    def __len__(self) -> int:
+        """Number of frames (exact for folders; the container's count for videos, may be 0)."""
+        return self._count
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        if self.is_folder:
+            yield from self._iter_files()
+        else:
+            yield from self._iter_video()
+
+    def _iter_files(self) -> Iterator[np.ndarray]:
+        for path in self.files:
+            image = cv2.imread(str(path), cv2.IMREAD_COLOR)
+            if image is None:
+                raise ValueError(f"cannot read image {path}")
+            yield image
+
+    def _iter_video(self) -> Iterator[np.ndarray]:
+        capture = self._open_capture()
+        try:
+            while True:
+                ok, frame = capture.read()
+                if not ok:
+                    return
+                yield frame
+        finally:
+            capture.release()
+
+
+def draw_box(frame: np.ndarray, box, colour: tuple[int, int, int] = (0, 255, 0), thickness: int = 2,
+             label: str | None = None) -> np.ndarray:
+    """Draw an ``(x, y, w, h)`` box (and an optional label) on ``frame`` in place.
+
+    Args:
+        frame: ``[H, W, 3]`` uint8 BGR image, modified in place.
+        box: ``(x, y, w, h)`` continuous coordinates.
+        colour: BGR colour.
+        thickness: Line width in pixels.
+        label: Text written above the box.
+
+    Returns:
+        ``frame``.
+    """
+    x, y, w, h = (float(v) for v in box)
+    # Pixel i covers [i, i+1), so [x, x + w) ends on pixel round(x + w) - 1.
+    p1 = (int(round(x)), int(round(y)))
+    p2 = (int(round(x + w)) - 1, int(round(y + h)) - 1)
+    cv2.rectangle(frame, p1, p2, colour, thickness)
+    if label:
+        cv2.putText(frame, label, (p1[0], max(p1[1] - 5, 12)), cv2.FONT_HERSHEY_SIMPLEX, 0.5,
+                    colour, 1, cv2.LINE_AA)
+    return frame
+
+
+class VideoSink:
+    """Write BGR frames to an ``.mp4`` (codec ``mp4v``), opened on the first frame.
+
+    Frames whose size differs from the first one are resized to it, since
+    ``cv2.VideoWriter`` silently drops them otherwise.
+
+    Args:
+        path: Output file.
+        fps: Frame rate.
+    """
+
+    def __init__(self, path: str | Path, fps: float = DEFAULT_FPS) -> None:
+        self.path = Path(path)
+        self.fps = float(fps)
+        self._writer: cv2.VideoWriter | None = None
+        self._size: tuple[int, int] | None = None
+
+    def write(self, frame: np.ndarray) -> None:
+        """Append one ``[H, W, 3]`` uint8 BGR frame.
+
+        Raises:
+            RuntimeError: if cv2 cannot open a writer for the path.
+        """
+        if self._writer is None:
+            self._size = (frame.shape[1], frame.shape[0])
+            self._writer = cv2.VideoWriter(str(self.path), cv2.VideoWriter_fourcc(*"mp4v"),
+                                           self.fps, self._size)
+            if not self._writer.isOpened():
+                raise RuntimeError(f"cannot open video writer for {self.path} (codec mp4v)")
+        if (frame.shape[1], frame.shape[0]) != self._size:
+            frame = cv2.resize(frame, self._size, interpolation=cv2.INTER_AREA)
+        self._writer.write(frame)
+
+    def close(self) -> None:
+        """Finish the file."""
+        if self._writer is not None:
+            self._writer.release()
+            self._writer = None
+
+    def __enter__(self) -> "VideoSink":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

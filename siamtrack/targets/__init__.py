@@ -1,0 +1,1 @@
+"""Training targets: pure functions of box geometry (no models, no state)."""

@@ -1,0 +1,82 @@
+"""ONNX export: bundle content, parity, and torch tracker vs ONNX tracker on a clip."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from siamtrack.data.sequences import render_sequence
+from siamtrack.export.bundle_from_checkpoint import spec_from_config, synthetic_pair
+from siamtrack.export.onnx_export import export_bundle
+from siamtrack.export.parity import ParityError, check_parity
+from siamtrack.export.torch_backend import torch_tracker
+from siamtrack.models.backbones.alexnet import AlexNet
+from siamtrack.models.heads import XCorr
+from siamtrack.models.siamfc import SiamFC
+from siamtrack.runtime import load_bundle_meta, load_tracker
+from siamtrack.runtime.bundle import sha256_file
+from conftest import compose_train
+from omegaconf import OmegaConf
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    torch.manual_seed(0)
+    model = SiamFC(AlexNet(width=0.25), XCorr()).eval()
+    with torch.no_grad():  # non-trivial BN statistics, so the export must carry them
+        for m in model.modules():
+            if isinstance(m, torch.nn.BatchNorm2d):
+                m.running_mean.uniform_(-1, 1)
+                m.running_var.uniform_(0.5, 2)
+    config = OmegaConf.to_container(compose_train(), resolve=True)
+    spec = spec_from_config(config)
+    out = tmp_path_factory.mktemp("bundle")
+    meta, report = export_bundle(model, spec, out, real_pair=synthetic_pair(spec))
+    return model, meta, report, out
+
+
+def test_bundle_json_describes_everything_the_runtime_needs(exported):
+    _, meta, _, out = exported
+    on_disk = json.loads((out / "bundle.json").read_text())
+    assert on_disk == meta
+    assert meta["geometry"] == {"exemplar_size": 127, "search_size": 255, "total_stride": 8,
+                                "response_size": 17, "context": 0.5}
+    assert meta["graphs"]["search"]["inputs"][0]["shape"] == ["N", 3, 255, 255]
+    assert meta["graphs"]["search"]["outputs"][0]["shape"] == ["N", 1, 17, 17]
+    assert meta["tracker"]["scale_num"] == 3 and meta["tracker"]["scale_step"] == 1.0375
+    assert meta["input"]["colour_order"] == "BGR" and meta["opset"] == 17
+    for name in ("template", "search"):
+        assert meta["files"][name]["sha256"] == sha256_file(out / f"{name}.onnx")
+    load_bundle_meta(out)  # verifies hashes
+
+
+def test_parity_report_covers_random_and_real_inputs_for_n1_and_n3(exported):
+    _, _, report, _ = exported
+    names = [c.name for c in report.cases]
+    for src in ("random#1", "random#2", "synthetic pair"):
+        assert f"{src} search N=1" in names and f"{src} search N=3" in names
+    assert report.worst_rel <= 1e-4
+
+
+def test_parity_check_fails_when_graphs_and_model_differ(exported):
+    model, meta, _, out = exported
+    changed = SiamFC(AlexNet(width=0.25), XCorr()).eval()
+    changed.load_state_dict(model.state_dict())
+    with torch.no_grad():
+        changed.backbone.conv5.weight.mul_(1.01)
+    with pytest.raises(ParityError, match="parity"):
+        check_parity(changed, out, meta)
+
+
+def test_torch_and_onnx_trackers_agree_on_a_clip(exported):
+    model, meta, _, out = exported
+    seq = render_sequence(seed=5, index=1, length=15)
+    onnx_t, torch_t = load_tracker(out, threads=1), torch_tracker(model, meta)
+    onnx_t.init(seq.frame(0), seq.boxes[0])
+    torch_t.init(seq.frame(0), seq.boxes[0])
+    for i in range(1, len(seq)):
+        box_o, score_o = onnx_t.update(seq.frame(i))
+        box_t, score_t = torch_t.update(seq.frame(i))
+        assert np.abs(box_o - box_t).max() <= 0.5, f"frame {i}: {box_o} vs {box_t}"
+        assert score_o == pytest.approx(score_t, rel=1e-3, abs=1e-6)

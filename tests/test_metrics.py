@@ -1,0 +1,144 @@
+"""Metrics against hand-computed values (OTB / GOT-10k conventions)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from siamtrack.eval.metrics import (PRECISION_THRESHOLDS, SUCCESS_THRESHOLDS, aggregate, center_error,
+                                    evaluate_sequence, iou_xywh, precision_curve, success_auc,
+                                    success_curve)
+
+GT = (0.0, 0.0, 10.0, 10.0)
+
+
+@pytest.mark.parametrize("a, b, expected", [
+    ((0, 0, 10, 10), (0, 0, 10, 10), 1.0),               # identical
+    ((0, 0, 10, 10), (2, 2, 4, 4), 16 / 100),            # nested: inter 4·4 = 16, union 100
+    ((0, 0, 10, 10), (20, 20, 5, 5), 0.0),               # disjoint
+    ((0, 0, 10, 10), (10, 0, 5, 5), 0.0),                # touching at x = 10: no "+1" pixel overlap
+    ((0, 0, 10, 10), (0, 10, 10, 10), 0.0),              # touching at y = 10
+    ((0, 0, 10, 10), (5, 5, 10, 10), 25 / 175),          # inter 5·5 = 25, union 100 + 100 − 25
+    # a = [0.5, 2.5] × [0.5, 2.5], b = [1.5, 3.5] × [1.0, 4.0]:
+    # inter = (2.5 − 1.5)·(2.5 − 1.0) = 1.5, union = 4 + 6 − 1.5 = 8.5 → 3/17.
+    ((0.5, 0.5, 2, 2), (1.5, 1.0, 2, 3), 3 / 17),
+])
+def test_iou_hand_computed(a, b, expected):
+    assert iou_xywh(np.array(a, float), np.array(b, float)) == pytest.approx(expected, abs=1e-12)
+    assert iou_xywh(np.array(b, float), np.array(a, float)) == pytest.approx(expected, abs=1e-12)
+
+
+def test_center_error():
+    # centres (5, 5) and (8, 9): distance sqrt(3² + 4²) = 5.
+    assert center_error(np.array([[0, 0, 10, 10.]]), np.array([[4, 6, 8, 6.]])) == pytest.approx([5.0])
+
+
+def test_success_curve_is_strictly_greater():
+    assert SUCCESS_THRESHOLDS[10] == 0.5 and len(SUCCESS_THRESHOLDS) == 21
+    curve = success_curve(np.array([0.5]))
+    assert curve[10] == 0.0           # IoU 0.5 is not > 0.5
+    assert curve[9] == 1.0            # but is > 0.45
+    assert success_curve(np.array([0.0]))[0] == 0.0   # IoU 0 fails even at threshold 0
+    assert success_curve(np.array([1.0]))[-1] == 0.0  # nothing is > 1
+
+
+def test_precision_curve_is_at_most():
+    assert PRECISION_THRESHOLDS[20] == 20 and len(PRECISION_THRESHOLDS) == 51
+    curve = precision_curve(np.array([20.0]))
+    assert curve[20] == 1.0           # error exactly 20 counts at 20 px
+    assert curve[19] == 0.0
+    # Through boxes: pred shifted by exactly 20 px → precision@20 counts it.
+    gt = np.tile(GT, (2, 1))
+    pred = gt + [[0, 0, 0, 0], [20, 0, 0, 0]]
+    assert evaluate_sequence(pred, gt).precision20 == 1.0
+    assert evaluate_sequence(pred + [[0, 0, 0, 0], [1e-9, 0, 0, 0]], gt).precision20 == 0.5
+
+
+def five_frames() -> tuple[np.ndarray, np.ndarray]:
+    """gt always (0, 0, 10, 10); IoUs after frame-0 replacement: 1, 1, 0.5, 1/3, 0."""
+    gt = np.tile(GT, (5, 1))
+    pred = np.array([
+        [50, 50, 10, 10],   # frame 0: garbage, must be replaced by gt → IoU 1, error 0
+        [0, 0, 10, 10],     # IoU 1, error 0
+        [0, 0, 10, 5],      # inter 50 / union 100 = 0.5; centre (5, 2.5) → error 2.5
+        [5, 0, 10, 10],     # inter 50 / union 150 = 1/3; centre (10, 5) → error 5
+        [20, 20, 10, 10],   # IoU 0; centre (25, 25) → error sqrt(20² + 20²) = 28.284
+    ], dtype=np.float64)
+    return pred, gt
+
+
+def test_five_frame_sequence_by_hand():
+    pred, gt = five_frames()
+    m = evaluate_sequence(pred, gt, name="five")
+    np.testing.assert_allclose(m.ious, [1, 1, 0.5, 1 / 3, 0], atol=1e-12)
+    # Success curve at t_k = k/20: IoU 1 beats t_0 … t_19 (20 thresholds), 0.5 beats t_0 … t_9
+    # (10), 1/3 beats t_0 … t_6 (7; 0.35 > 1/3), 0 beats none.
+    # AUC = mean over 21 thresholds = (20 + 20 + 10 + 7 + 0) / 5 / 21 = 11.4 / 21 = 0.542857…
+    assert m.auc == pytest.approx(11.4 / 21)
+    expected_curve = np.array([0.8] * 7 + [0.6] * 3 + [0.4] * 10 + [0.0])
+    np.testing.assert_allclose(m.success, expected_curve)
+    assert m.success_rate == pytest.approx(2 / 5)          # IoU > 0.5: frames 0 and 1
+    assert m.mean_iou == pytest.approx((2 + 0.5 + 1 / 3) / 5)
+    # CLE = (0 + 0 + 2.5 + 5 + 28.2843) / 5 = 7.15685
+    assert m.cle == pytest.approx((7.5 + math.sqrt(800)) / 5)
+    assert m.precision20 == pytest.approx(4 / 5)
+    # errors 0, 0, 2.5, 5, 28.3: ≤ 2 px → 2/5, ≤ 3 px → 3/5, ≤ 5 px → 4/5, ≤ 28 px → 4/5, ≤ 29 px → 1.
+    np.testing.assert_allclose(m.precision[[2, 3, 5, 28, 29]], [0.4, 0.6, 0.8, 0.8, 1.0])
+    assert (m.num_frames, m.num_excluded) == (5, 0)
+    assert pred[0, 0] == 50  # the caller's array is not modified
+
+
+def test_nan_ground_truth_frames_excluded_and_counted():
+    pred, gt = five_frames()
+    # Insert two unannotated frames (with terrible predictions) at positions 2 and 5.
+    gt_nan = np.insert(gt, [2, 4], np.nan, axis=0)
+    pred_nan = np.insert(pred, [2, 4], [999, 999, 1, 1], axis=0)
+    m = evaluate_sequence(pred_nan, gt_nan)
+    ref = evaluate_sequence(pred, gt)
+    assert (m.num_frames, m.num_excluded) == (7, 2)
+    assert np.isnan(m.ious[[2, 5]]).all() and np.isnan(m.errors[[2, 5]]).all()
+    for attr in ("auc", "precision20", "success_rate", "mean_iou", "cle"):
+        assert getattr(m, attr) == pytest.approx(getattr(ref, attr)), attr
+    np.testing.assert_allclose(m.success, ref.success)
+
+
+def test_invalid_inputs_rejected():
+    pred, gt = five_frames()
+    with pytest.raises(ValueError, match="frame 0"):
+        evaluate_sequence(pred, np.vstack([[np.nan] * 4, gt[1:]]))
+    bad = pred.copy()
+    bad[3] = np.nan
+    with pytest.raises(ValueError, match=r"frames \[3\]"):
+        evaluate_sequence(bad, gt)
+    with pytest.raises(ValueError, match=r"\[T, 4\]"):
+        evaluate_sequence(pred[:4], gt)
+    with pytest.raises(ValueError):
+        aggregate([])
+
+
+def test_aggregate_is_mean_of_per_sequence_curves():
+    # A (2 frames): IoUs 1, 0.5; errors 0, 2.5.  B (4 frames): IoUs 1, 0, 0, 0; errors 0, big.
+    gt_a, gt_b = np.tile(GT, (2, 1)), np.tile(GT, (4, 1))
+    pred_a = np.array([GT, (0, 0, 10, 5)], float)
+    pred_b = np.array([GT] + [(100, 100, 10, 10)] * 3, float)
+    a, b = evaluate_sequence(pred_a, gt_a, "a"), evaluate_sequence(pred_b, gt_b, "b")
+    agg = aggregate([a, b])
+    # Success at 0.5: A 1/2, B 1/4 → mean 0.375 (pooled frames would give 2/6).
+    assert agg.success[10] == pytest.approx(0.375)
+    # AUC: A = (20 + 10) / 2 / 21 = 15/21, B = (20 + 0·3) / 4 / 21 = 5/21 → mean 10/21
+    # (pooled frames would give (20 + 10 + 20) / 6 / 21 = 8.33/21).
+    assert agg.auc == pytest.approx(10 / 21)
+    assert agg.auc == pytest.approx(success_auc(agg.success))
+    # Precision@20: A 1, B 1/4 → 0.625 (pooled: 3/6).
+    assert agg.precision20 == pytest.approx(0.625)
+    assert agg.precision[20] == pytest.approx(0.625)
+    np.testing.assert_allclose(agg.success, (a.success + b.success) / 2)
+    assert agg.success_rate == pytest.approx((0.5 + 0.25) / 2)
+    assert (agg.num_sequences, agg.num_frames, agg.num_excluded) == (2, 6, 0)
+
+
+def test_to_dict_is_plain():
+    d = evaluate_sequence(*five_frames()).to_dict()
+    assert isinstance(d["ious"], list) and isinstance(d["auc"], float) and len(d["success"]) == 21

@@ -1,0 +1,109 @@
+"""The training loop: resume exactness, non-finite stop, checkpoints, CLI errors."""
+
+import shutil
+import subprocess
+
+import pytest
+import torch
+
+from conftest import PYTHON, ROOT, compose_train
+from siamtrack.cli.train import build_trainer
+from siamtrack.engine.checkpoint import CheckpointError, find_latest, load_checkpoint
+from siamtrack.engine.tasks import NonFiniteLossError
+
+
+def weights(trainer):
+    return {k: v.clone() for k, v in trainer.task.modules()["model"].state_dict().items()}
+
+
+def test_resumed_run_equals_uninterrupted_run(tmp_path):
+    full = build_trainer(compose_train(), tmp_path / "full")
+    full.fit()
+    assert sorted(p.name for p in (tmp_path / "full/checkpoints").iterdir()) == [
+        "step_00000002.pt", "step_00000004.pt"]
+    # A fresh process picks up the step-2 checkpoint and trains the remaining 2 steps.
+    (tmp_path / "resumed/checkpoints").mkdir(parents=True)
+    shutil.copy(tmp_path / "full/checkpoints/step_00000002.pt", tmp_path / "resumed/checkpoints")
+    resumed = build_trainer(compose_train("trainer.resume=auto"), tmp_path / "resumed")
+    result = resumed.fit()
+    assert result["step"] == 4
+    a, b = weights(full), weights(resumed)
+    for k in a:
+        assert torch.allclose(a[k].float(), b[k].float(), atol=1e-6, rtol=1e-5), k
+    # ...and differs from a run that did not train the last two steps
+    half = load_checkpoint(tmp_path / "full/checkpoints/step_00000002.pt")["modules"]["model"]
+    assert any(not torch.allclose(half[k].float(), a[k].float()) for k in a if a[k].is_floating_point())
+
+
+def test_checkpoint_holds_plain_data(tmp_path):
+    trainer = build_trainer(compose_train("trainer.max_steps=2"), tmp_path)
+    trainer.fit()
+    data = torch.load(tmp_path / "checkpoints/step_00000002.pt", weights_only=True)
+    assert data["step"] == 2 and data["config"]["model"]["family"] == "siamfc"
+    assert set(data) >= {"modules", "optimizers", "schedulers", "rng_torch", "config"}
+    assert list((tmp_path / "tb").iterdir()), "TensorBoard event file expected"
+
+
+def test_learning_rate_decays_log_linearly(tmp_path):
+    trainer = build_trainer(compose_train("trainer.max_steps=4", "optim.lr=0.01", "optim.lr_end=0.0001"), tmp_path)
+    trainer.fit()
+    assert trainer.schedulers["model"].get_last_lr()[0] == pytest.approx(1e-4)
+
+
+class NaNAfter(torch.utils.data.Dataset):
+    def __init__(self, base, bad_from):
+        self.base, self.bad_from, self.calls = base, bad_from, 0
+
+    def __len__(self):
+        return len(self.base)
+
+    def __getitem__(self, i):
+        item = self.base[i]
+        self.calls += 1
+        if self.calls > self.bad_from:
+            item["exemplar"] = torch.full_like(item["exemplar"], float("nan"))
+        return item
+
+
+def test_non_finite_loss_stops_naming_the_step_and_saves_nothing_corrupt(tmp_path):
+    trainer = build_trainer(compose_train(), tmp_path)
+    trainer.train_set = NaNAfter(trainer.train_set, bad_from=6)  # steps 0-2 fine (batch 2), step 3 NaN
+    with pytest.raises(NonFiniteLossError, match="at step 3"):
+        trainer.fit()
+    ckpts = sorted(p.name for p in (tmp_path / "checkpoints").iterdir())
+    assert ckpts == ["step_00000002.pt"]
+    load_checkpoint(tmp_path / "checkpoints" / ckpts[0])
+
+
+def test_corrupt_checkpoint_is_named_and_auto_falls_back(tmp_path):
+    trainer = build_trainer(compose_train(), tmp_path)
+    trainer.fit()
+    last = tmp_path / "checkpoints/step_00000004.pt"
+    last.write_bytes(last.read_bytes()[:1000])  # truncated, as by a crash mid-copy
+    with pytest.raises(CheckpointError, match="step_00000004.pt"):
+        load_checkpoint(last)
+    assert find_latest(tmp_path / "checkpoints").name == "step_00000002.pt"
+    with pytest.raises(CheckpointError, match="does not exist"):
+        load_checkpoint(tmp_path / "missing.pt")
+
+
+def test_checkpoint_with_pickled_code_is_refused(tmp_path):
+    class Evil:
+        def __reduce__(self):
+            return (print, ("owned",))
+
+    path = tmp_path / "evil.pt"
+    torch.save({"modules": {}, "config": {}, "payload": Evil()}, path)
+    with pytest.raises(CheckpointError, match="evil.pt"):
+        load_checkpoint(path)
+
+
+def test_cli_trains_and_rejects_unknown_keys(tmp_path, subprocess_env):
+    cmd = [PYTHON, "-m", "siamtrack.cli.train", "experiment=tiny", f"hydra.run.dir={tmp_path}/run",
+           "trainer.max_steps=2", "data.seed=3"]
+    ok = subprocess.run(cmd, cwd=ROOT, env=subprocess_env, capture_output=True, text=True, timeout=300)
+    assert ok.returncode == 0, ok.stderr
+    assert "validation before -> after training" in ok.stdout and "peak_error_px" in ok.stdout
+    bad = subprocess.run(cmd + ["trainer.bogus_key=1"], cwd=ROOT, env=subprocess_env, capture_output=True,
+                         text=True, timeout=300)
+    assert bad.returncode != 0 and "bogus_key" in bad.stderr
