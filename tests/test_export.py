@@ -55,7 +55,7 @@ def test_parity_report_covers_random_and_real_inputs_for_n1_and_n3(exported):
     _, _, report, _ = exported
     names = [c.name for c in report.cases]
     for src in ("random#1", "random#2", "synthetic pair"):
-        assert f"{src} search N=1" in names and f"{src} search N=3" in names
+        assert f"{src} search response N=1" in names and f"{src} search response N=3" in names
     assert report.worst_rel <= 1e-4
 
 

@@ -8,7 +8,7 @@ model:
     backbone:
       width: 0.5
 trainer:
-  max_steps: 600
+  max_steps: 400
   precision: fp32
   channels_last: true
   val_every: 200

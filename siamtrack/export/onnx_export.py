@@ -13,7 +13,7 @@ import json
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import onnx
@@ -21,7 +21,7 @@ import torch
 from torch import nn
 
 import siamtrack
-from siamtrack.export.parity import ParityReport, check_parity
+from siamtrack.export.parity import ParityReport, as_tuple, check_parity
 from siamtrack.runtime.bundle import BUNDLE_FILE, FORMAT_VERSION, sha256_file
 
 DEFAULT_OPSET = 17
@@ -32,7 +32,7 @@ class _TemplateGraph(nn.Module):
         super().__init__()
         self.model = model
 
-    def forward(self, exemplar: torch.Tensor) -> torch.Tensor:
+    def forward(self, exemplar: torch.Tensor):
         return self.model.template_branch(exemplar)
 
 
@@ -41,8 +41,52 @@ class _SearchGraph(nn.Module):
         super().__init__()
         self.model = model
 
-    def forward(self, search: torch.Tensor, kernel: torch.Tensor) -> torch.Tensor:
-        return self.model.search_branch(search, kernel)
+    def forward(self, search: torch.Tensor, *template_outputs: torch.Tensor):
+        return self.model.search_branch(search, *template_outputs)
+
+
+@dataclass
+class GraphSignature:
+    """How a family's two branches are named in the bundle.
+
+    Attributes:
+        template_outputs: Names of ``template_branch``'s outputs, in order; the
+            search graph takes them as inputs after the crops.
+        search_outputs: Names of ``search_branch``'s outputs, in order.
+        head: The bundle's ``head`` block, which picks the runtime tracker.
+        extra: Further top-level bundle keys (e.g. anchors).
+    """
+
+    template_outputs: list[str]
+    search_outputs: list[str]
+    head: dict[str, Any]
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+#: family -> function(model, spec) -> GraphSignature. Families register here, not in the runtime.
+SIGNATURES: dict[str, Callable[[nn.Module, "ExportSpec"], GraphSignature]] = {}
+
+
+def register_signature(*families: str):
+    """Decorator registering a signature function for ``families``."""
+    def wrap(fn):
+        for family in families:
+            SIGNATURES[family] = fn
+        return fn
+    return wrap
+
+
+@register_signature("siamfc")
+def score_map_signature(model: nn.Module, spec: "ExportSpec") -> GraphSignature:
+    """SiamFC-style bundles: one kernel in, one ``[N, 1, R, R]`` response out."""
+    return GraphSignature(["kernel"], ["response"], {"type": "score_map", "response_output": "response"})
+
+
+def signature_for(model: nn.Module, spec: "ExportSpec") -> GraphSignature:
+    """The registered signature of ``spec.family``."""
+    if spec.family not in SIGNATURES:
+        raise KeyError(f"no export signature for family {spec.family!r}; known: {sorted(SIGNATURES)}")
+    return SIGNATURES[spec.family](model, spec)
 
 
 @dataclass
@@ -85,8 +129,17 @@ def _export_graph(module: nn.Module, args: tuple, path: Path, input_names: list[
     onnx.checker.check_model(onnx.load(str(path)), full_check=True)
 
 
-def build_meta(model: nn.Module, spec: ExportSpec, kernel_shape: list[int]) -> dict[str, Any]:
-    """The ``bundle.json`` content, minus file hashes."""
+def build_meta(model: nn.Module, spec: ExportSpec, sig: GraphSignature) -> dict[str, Any]:
+    """The ``bundle.json`` content, minus file hashes (shapes found by running the model once)."""
+    z = torch.zeros(1, 3, spec.exemplar_size, spec.exemplar_size)
+    x = torch.zeros(1, 3, spec.search_size, spec.search_size)
+    with torch.no_grad():
+        kernels = as_tuple(model.template_branch(z))
+        maps = as_tuple(model.search_branch(x, *kernels))
+    if len(kernels) != len(sig.template_outputs) or len(maps) != len(sig.search_outputs):
+        raise ValueError(f"{spec.family}: the model returns {len(kernels)} template / {len(maps)} search outputs, "
+                         f"the signature names {sig.template_outputs} / {sig.search_outputs}")
+    kernel_specs = [_tensor_spec(n, list(k.shape)) for n, k in zip(sig.template_outputs, kernels)]
     r = model.response_size(spec.exemplar_size, spec.search_size)
     return {
         "format_version": FORMAT_VERSION,
@@ -98,19 +151,19 @@ def build_meta(model: nn.Module, spec: ExportSpec, kernel_shape: list[int]) -> d
         "graphs": {
             "template": {
                 "inputs": [_tensor_spec("exemplar", [1, 3, spec.exemplar_size, spec.exemplar_size])],
-                "outputs": [_tensor_spec("kernel", kernel_shape)],
+                "outputs": kernel_specs,
             },
             "search": {
-                "inputs": [_tensor_spec("search", ["N", 3, spec.search_size, spec.search_size]),
-                           _tensor_spec("kernel", kernel_shape)],
-                "outputs": [_tensor_spec("response", ["N", 1, r, r])],
+                "inputs": [_tensor_spec("search", ["N", 3, spec.search_size, spec.search_size]), *kernel_specs],
+                "outputs": [_tensor_spec(n, ["N", *m.shape[1:]]) for n, m in zip(sig.search_outputs, maps)],
             },
         },
         "input": dict(spec.input),
         "geometry": {"exemplar_size": spec.exemplar_size, "search_size": spec.search_size,
                      "total_stride": model.total_stride, "response_size": r, "context": spec.context},
-        "head": {"type": "score_map", "response_output": "response"},
+        "head": dict(sig.head),
         "tracker": dict(spec.tracker),
+        **sig.extra,
     }
 
 
@@ -121,7 +174,7 @@ def export_bundle(model: nn.Module, spec: ExportSpec, output: str | Path,
     Args:
         model: Network with ``template_branch``, ``search_branch``,
             ``response_size`` and ``total_stride``.
-        spec: Sizes, normalisation, tracker settings, opset, tolerance.
+        spec: Family, sizes, normalisation, tracker settings, opset, tolerance.
         output: Bundle folder (created; existing bundle files are replaced).
         real_pair: Optional ``(exemplar [1,3,Z,Z], search [1,3,S,S])`` float32
             inputs from real data, checked besides random inputs.
@@ -137,14 +190,17 @@ def export_bundle(model: nn.Module, spec: ExportSpec, output: str | Path,
     out.mkdir(parents=True, exist_ok=True)
     (out / BUNDLE_FILE).unlink(missing_ok=True)  # never leave metadata pointing at new, unchecked graphs
     model = model.eval().to("cpu", memory_format=torch.contiguous_format)
+    sig = signature_for(model, spec)
+    meta = build_meta(model, spec, sig)
     z = torch.zeros(1, 3, spec.exemplar_size, spec.exemplar_size)
     x = torch.zeros(3, 3, spec.search_size, spec.search_size)
     with torch.no_grad():
-        kernel = model.template_branch(z)
-    meta = build_meta(model, spec, list(kernel.shape))
-    _export_graph(_TemplateGraph(model), (z,), out / "template.onnx", ["exemplar"], ["kernel"], {}, spec.opset)
-    _export_graph(_SearchGraph(model), (x, kernel), out / "search.onnx", ["search", "kernel"], ["response"],
-                  {"search": {0: "N"}, "response": {0: "N"}}, spec.opset)
+        kernels = as_tuple(model.template_branch(z))
+    _export_graph(_TemplateGraph(model), (z,), out / "template.onnx", ["exemplar"], sig.template_outputs, {},
+                  spec.opset)
+    dynamic = {name: {0: "N"} for name in ["search", *sig.search_outputs]}
+    _export_graph(_SearchGraph(model), (x, *kernels), out / "search.onnx", ["search", *sig.template_outputs],
+                  sig.search_outputs, dynamic, spec.opset)
     report = check_parity(model, out, meta, spec.tolerance, real_pair)
     meta["files"] = {name: {"path": f"{name}.onnx", "sha256": sha256_file(out / f"{name}.onnx")}
                      for name in ("template", "search")}

@@ -37,8 +37,13 @@ class ParityReport:
 
     def __str__(self) -> str:
         lines = [f"parity vs PyTorch (tolerance {self.tolerance:.0e} relative to the output's max |value|):"]
-        lines += [f"  {c.name:<26} max abs {c.max_abs:.3e}  max rel {c.max_rel:.3e}" for c in self.cases]
+        lines += [f"  {c.name:<36} max abs {c.max_abs:.3e}  max rel {c.max_rel:.3e}" for c in self.cases]
         return "\n".join(lines)
+
+
+def as_tuple(out) -> tuple[torch.Tensor, ...]:
+    """A branch's output(s) as a tuple (single-output branches return a bare tensor)."""
+    return out if isinstance(out, tuple) else (out,)
 
 
 def _compare(name: str, ref: np.ndarray, got: np.ndarray) -> ParityCase:
@@ -75,18 +80,22 @@ def check_parity(model: nn.Module, bundle_dir: str | Path, meta: dict, tolerance
     if real_pair is not None:
         z, x = (np.ascontiguousarray(a, dtype=np.float32) for a in real_pair)
         inputs.append(("synthetic pair", z, np.concatenate([x, rand(2, s_size)])))
+    template_names = [o["name"] for o in meta["graphs"]["template"]["outputs"]]
+    search_names = [o["name"] for o in meta["graphs"]["search"]["outputs"]]
     report = ParityReport(tolerance)
     model = model.eval()
     for name, z, x in inputs:
         with torch.no_grad():
-            kernel_ref = model.template_branch(torch.from_numpy(z))
-        kernel = tpl.run(None, {"exemplar": z})[0]
-        report.cases.append(_compare(f"{name} template", kernel_ref.numpy(), kernel))
+            kernels_ref = as_tuple(model.template_branch(torch.from_numpy(z)))
+        kernels = tpl.run(template_names, {"exemplar": z})
+        for out_name, ref, got in zip(template_names, kernels_ref, kernels):
+            report.cases.append(_compare(f"{name} template {out_name}", ref.numpy(), got))
         for n in (1, 3):
             with torch.no_grad():
-                ref = model.search_branch(torch.from_numpy(x[:n]), kernel_ref).numpy()
-            got = sea.run(None, {"search": x[:n], "kernel": kernel})[0]
-            report.cases.append(_compare(f"{name} search N={n}", ref, got))
+                refs = as_tuple(model.search_branch(torch.from_numpy(x[:n]), *kernels_ref))
+            gots = sea.run(search_names, {"search": x[:n], **dict(zip(template_names, kernels))})
+            for out_name, ref, got in zip(search_names, refs, gots):
+                report.cases.append(_compare(f"{name} search {out_name} N={n}", ref.numpy(), got))
     if report.worst_rel > tolerance:
         raise ParityError(f"export failed the parity check:\n{report}")
     return report

@@ -6,6 +6,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from siamtrack.export.parity import as_tuple
 from siamtrack.runtime import Tracker, tracker_from_backend
 
 
@@ -26,15 +27,13 @@ class TorchBackend:
 
     @torch.no_grad()
     def template(self, exemplar: np.ndarray) -> dict[str, np.ndarray]:
-        out = self.model.template_branch(torch.from_numpy(exemplar))
-        outs = out if isinstance(out, tuple) else (out,)
+        outs = as_tuple(self.model.template_branch(torch.from_numpy(exemplar)))
         return {n: o.numpy() for n, o in zip(self.template_outputs, outs)}
 
     @torch.no_grad()
     def search(self, crops: np.ndarray, template_outputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         kernels = [torch.from_numpy(template_outputs[n]) for n in self.search_inputs]
-        out = self.model.search_branch(torch.from_numpy(crops), *kernels)
-        outs = out if isinstance(out, tuple) else (out,)
+        outs = as_tuple(self.model.search_branch(torch.from_numpy(crops), *kernels))
         return {n: o.numpy() for n, o in zip(self.search_outputs, outs)}
 
 
