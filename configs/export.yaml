@@ -5,7 +5,7 @@ output: exported/siamfc
 search_size: 255     # search crop side at tracking time (training may use 239)
 opset: 17
 tolerance: 1.0e-4    # parity: max |onnx - torch| / max |torch| on every check
-tracker: {}          # overrides of the model's tracker hyper-parameters, e.g. tracker.window_influence=0.3
+tracker: {}          # overrides of the bundle tracker settings, e.g. +tracker.window_influence=0.3 (unknown names fail)
 
 hydra:
   run:

@@ -11,3 +11,5 @@ grad_clip: null
 device: auto           # auto | cpu | cuda | cuda:1
 progress: true
 images_every: 500
+nonfinite: stop        # stop | skip (drop the step's update, count it)
+max_nonfinite: 5       # with skip: stop after this many non-finite steps in a row

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import contextlib
+import json
+import platform
+import signal
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,9 +19,25 @@ from tqdm import tqdm
 from siamtrack.data.synthetic import worker_init
 from siamtrack.engine.checkpoint import checkpoint_path, find_latest, load_checkpoint, save_checkpoint
 from siamtrack.engine.sampler import StepBatchSampler
-from siamtrack.engine.tasks import Task, exponential_lr
+import siamtrack
+from siamtrack.engine.tasks import NonFiniteLossError, Task, exponential_lr
 
 PRECISIONS = ("fp32", "bf16", "fp16")
+NONFINITE_POLICIES = ("stop", "skip")
+
+
+def package_versions() -> dict[str, str]:
+    """Versions saved with every run, for reproducibility."""
+    import numpy
+    import onnxruntime
+
+    # str(): torch.__version__ is a str subclass that weights_only loading refuses
+    return {"siamtrack": siamtrack.__version__, "torch": str(torch.__version__), "numpy": numpy.__version__,
+            "onnxruntime": onnxruntime.__version__, "python": platform.python_version()}
+
+
+class Interrupted(SystemExit):
+    """Raised after SIGINT/SIGTERM once the checkpoint is safely written."""
 
 
 @dataclass
@@ -38,6 +58,9 @@ class TrainerConfig:
         device: ``auto`` (CUDA when available), ``cpu`` or ``cuda[:i]``.
         progress: Show a tqdm bar.
         images_every: Steps between TensorBoard image grids (0: never).
+        nonfinite: On a NaN/inf loss: ``stop`` (raise, naming the step) or
+            ``skip`` (drop that step's update, count it, go on).
+        max_nonfinite: With ``skip``, stop after this many non-finite steps in a row.
     """
 
     max_steps: int = 3000
@@ -53,6 +76,8 @@ class TrainerConfig:
     device: str = "auto"
     progress: bool = True
     images_every: int = 500
+    nonfinite: str = "stop"
+    max_nonfinite: int = 5
 
 
 @dataclass
@@ -97,6 +122,8 @@ class Trainer:
         self.task, self.train_set, self.cfg, self.optim_cfg = task, train_set, cfg, optim
         self.run_dir, self.config, self.seed = Path(run_dir), config, seed
         self.device = resolve_device(cfg.device)
+        if cfg.nonfinite not in NONFINITE_POLICIES:
+            raise ValueError(f"trainer.nonfinite={cfg.nonfinite!r}; expected one of {NONFINITE_POLICIES}")
         if cfg.precision == "fp16" and self.device.type != "cuda":
             raise ValueError("trainer.precision=fp16 needs CUDA; use bf16 on CPU")
         self.memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format
@@ -108,7 +135,10 @@ class Trainer:
         self.scaler = torch.amp.GradScaler("cuda") if cfg.precision == "fp16" else None
         self.val_batches = self._cache_val(val_set)
         self.step = 0
+        self.skipped_steps = 0
         self._writer = None
+        self._stop_signal: int | None = None
+        self._last_grad_norm: dict[str, float] = {}
 
     # ----------------------------------------------------------------- set-up
     def _build_optimizer(self, params: list[torch.nn.Parameter]) -> torch.optim.Optimizer:
@@ -146,8 +176,9 @@ class Trainer:
             self.scaler.unscale_(opt)
         else:
             loss.backward()
-        if self.cfg.grad_clip:
-            torch.nn.utils.clip_grad_norm_(params, self.cfg.grad_clip)
+        # clip_grad_norm_ with an infinite bound only measures: the norm is logged either way.
+        norm = torch.nn.utils.clip_grad_norm_(params, self.cfg.grad_clip or float("inf"))
+        self._last_grad_norm[name] = float(norm)
         if self.scaler is not None:
             self.scaler.step(opt)
             self.scaler.update()
@@ -175,6 +206,8 @@ class Trainer:
             "scaler": self.scaler.state_dict() if self.scaler is not None else None,
             "config": self.config,
             "rng_torch": torch.get_rng_state(),
+            "skipped_steps": self.skipped_steps,
+            "versions": package_versions(),
         }
 
     def save(self) -> Path:
@@ -194,6 +227,7 @@ class Trainer:
             self.scaler.load_state_dict(data["scaler"])
         torch.set_rng_state(data["rng_torch"].cpu())
         self.step = int(data["step"])
+        self.skipped_steps = int(data.get("skipped_steps", 0))
 
     def maybe_resume(self) -> None:
         """Apply ``trainer.resume``: nothing, ``auto`` or an explicit checkpoint."""
@@ -242,6 +276,47 @@ class Trainer:
         for m in self.task.modules().values():
             m.train()
 
+    # ------------------------------------------------------------- run info
+    def write_run_info(self) -> None:
+        """``run_info.json``: seed, package versions and the resolved config of this run."""
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        info = {"seed": self.seed, "versions": package_versions(), "config": self.config}
+        (self.run_dir / "run_info.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
+
+    @contextlib.contextmanager
+    def _graceful_signals(self):
+        """Turn SIGINT/SIGTERM into 'checkpoint after this step, then exit'."""
+        if threading.current_thread() is not threading.main_thread():
+            yield
+            return
+
+        def request_stop(signum, _frame):
+            self._stop_signal = signum
+
+        previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+        try:
+            yield
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+
+    def _train_one(self, batch: dict[str, torch.Tensor], consecutive_bad: int) -> tuple[dict[str, float], int]:
+        """One step with the non-finite policy applied; returns (stats, consecutive non-finite count)."""
+        try:
+            stats = self.task.train_step(batch, self.optimizers, self.autocast, self._backward, self.step)
+        except NonFiniteLossError as exc:
+            if self.cfg.nonfinite == "stop":
+                raise
+            consecutive_bad += 1
+            self.skipped_steps += 1
+            for opt in self.optimizers.values():
+                opt.zero_grad(set_to_none=True)
+            if consecutive_bad >= self.cfg.max_nonfinite:
+                raise NonFiniteLossError(f"{consecutive_bad} non-finite steps in a row (trainer.max_nonfinite="
+                                         f"{self.cfg.max_nonfinite}); last: {exc}") from exc
+            return {"skipped": 1.0}, consecutive_bad
+        return stats, 0
+
     # ------------------------------------------------------------------- loop
     def fit(self) -> dict[str, Any]:
         """Train to ``max_steps`` and return the validation metrics before and after.
@@ -250,6 +325,7 @@ class Trainer:
             NonFiniteLossError: when a loss is NaN/inf (nothing is saved for that step).
         """
         self.maybe_resume()
+        self.write_run_info()
         cfg = self.cfg
         for m in self.task.modules().values():
             m.train()
@@ -264,34 +340,9 @@ class Trainer:
                             pin_memory=self.device.type == "cuda")
         bar = tqdm(total=cfg.max_steps, initial=self.step, disable=not cfg.progress, dynamic_ncols=True,
                    desc=f"train {self.task.family}")
-        rate, last = None, time.perf_counter()
         try:
-            for batch in loader:
-                batch = self._to_device(batch)
-                stats = self.task.train_step(batch, self.optimizers, self.autocast, self._backward, self.step)
-                for s in self.schedulers.values():
-                    s.step()
-                self.step += 1
-                now = time.perf_counter()
-                inst = cfg.batch_size / max(now - last, 1e-9)
-                rate = inst if rate is None else 0.9 * rate + 0.1 * inst
-                last = now
-                lr = self.schedulers[next(iter(self.schedulers))].get_last_lr()[0]
-                bar.update(1)
-                bar.set_postfix(loss=f"{stats.get('loss', float('nan')):.4f}", lr=f"{lr:.2e}",
-                                pairs_s=f"{rate:.1f}")
-                if self.step % cfg.log_every == 0:
-                    for k, v in stats.items():
-                        self.writer.add_scalar(f"train/{k}", v, self.step)
-                    self.writer.add_scalar("train/lr", lr, self.step)
-                    self.writer.add_scalar("train/pairs_per_s", rate, self.step)
-                if cfg.val_every and self.step % cfg.val_every == 0 and self.step < cfg.max_steps:
-                    self._log_val(self.validate(), bar)
-                if cfg.images_every and self.step % cfg.images_every == 0:
-                    self._log_images()
-                if cfg.ckpt_every and self.step % cfg.ckpt_every == 0 and self.step < cfg.max_steps:
-                    self.save()
-            final_path = self.save()
+            with self._graceful_signals():
+                final_path = self._loop(loader, bar)
             final = self.validate()
             if final:
                 self._log_val(final, bar)
@@ -299,4 +350,41 @@ class Trainer:
             bar.close()
             if self._writer is not None:
                 self._writer.close()
-        return {"initial": initial, "final": final, "checkpoint": str(final_path), "step": self.step}
+        return {"initial": initial, "final": final, "checkpoint": str(final_path), "step": self.step,
+                "skipped_steps": self.skipped_steps}
+
+    def _loop(self, loader: DataLoader, bar: tqdm) -> Path:
+        """The step loop; returns the final checkpoint's path."""
+        cfg = self.cfg
+        rate, last, consecutive_bad = None, time.perf_counter(), 0
+        for batch in loader:
+            stats, consecutive_bad = self._train_one(self._to_device(batch), consecutive_bad)
+            for sched in self.schedulers.values():
+                sched.step()
+            self.step += 1
+            now = time.perf_counter()
+            inst = cfg.batch_size / max(now - last, 1e-9)
+            rate, last = (inst if rate is None else 0.9 * rate + 0.1 * inst), now
+            lr = self.schedulers[next(iter(self.schedulers))].get_last_lr()[0]
+            bar.update(1)
+            bar.set_postfix(loss=f"{stats.get('loss', float('nan')):.4f}", lr=f"{lr:.2e}", pairs_s=f"{rate:.1f}")
+            if self.step % cfg.log_every == 0:
+                for k, v in stats.items():
+                    self.writer.add_scalar(f"train/{k}", v, self.step)
+                for k, v in self._last_grad_norm.items():
+                    self.writer.add_scalar(f"train/grad_norm_{k}", v, self.step)
+                self.writer.add_scalar("train/lr", lr, self.step)
+                self.writer.add_scalar("train/pairs_per_s", rate, self.step)
+                self.writer.add_scalar("train/skipped_steps", self.skipped_steps, self.step)
+            if cfg.val_every and self.step % cfg.val_every == 0 and self.step < cfg.max_steps:
+                self._log_val(self.validate(), bar)
+            if cfg.images_every and self.step % cfg.images_every == 0:
+                self._log_images()
+            if cfg.ckpt_every and self.step % cfg.ckpt_every == 0 and self.step < cfg.max_steps:
+                self.save()
+            if self._stop_signal is not None:
+                path = self.save()
+                bar.write(f"{signal.Signals(self._stop_signal).name} at step {self.step}: saved {path}; "
+                          "resume with trainer.resume=auto")
+                raise Interrupted(128 + self._stop_signal)
+        return self.save()
