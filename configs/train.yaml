@@ -20,3 +20,6 @@ hydra:
     subdir: ${hydra.job.num}
   job:
     chdir: false
+  callbacks:
+    sweep_summary:             # multirun (-m): writes <sweep dir>/summary.csv of final val metrics
+      _target_: siamtrack.engine.sweep.SweepSummary

@@ -39,6 +39,16 @@ class Task:
         """The networks to checkpoint, by name."""
         raise NotImplementedError
 
+    def wrap_modules(self, wrap: Callable[[nn.Module], nn.Module]) -> None:
+        """Replace each module attribute named in :meth:`modules` by ``wrap(module)`` (e.g. DDP).
+
+        Tasks must therefore name their ``modules()`` keys like their attributes
+        and read geometry (stride, sizes) from values cached in ``__init__``,
+        since wrappers do not forward attributes.
+        """
+        for name, module in self.modules().items():
+            setattr(self, name, wrap(module))
+
     def param_groups(self) -> dict[str, list[nn.Parameter]]:
         """Parameters per optimiser name; one optimiser is built per entry."""
         return {"model": [p for p in self.modules()["model"].parameters() if p.requires_grad]}
@@ -124,6 +134,7 @@ class ScoreMapTask(Task):
 
     def __init__(self, model: nn.Module, radius: float = 16.0, family: str = "siamfc"):
         self.model = model
+        self.stride = model.total_stride  # cached: a DDP wrapper hides model attributes
         self.radius = float(radius)
         self.family = family
 
@@ -131,8 +142,8 @@ class ScoreMapTask(Task):
         return {"model": self.model}
 
     def _targets(self, logits: torch.Tensor, batch: Batch) -> tuple[torch.Tensor, torch.Tensor]:
-        labels = score_map_labels(batch["box"], logits.shape[-1], batch["search"].shape[-1],
-                                  self.model.total_stride, self.radius)
+        labels = score_map_labels(batch["box"], logits.shape[-1], batch["search"].shape[-1], self.stride,
+                                  self.radius)
         return labels, balanced_weights(labels)
 
     def step(self, batch: Batch) -> tuple[torch.Tensor, dict[str, float]]:
@@ -145,7 +156,7 @@ class ScoreMapTask(Task):
     def validate(self, batch: Batch) -> dict[str, torch.Tensor]:
         logits = self.model(batch["exemplar"], batch["search"])
         labels, weights = self._targets(logits, batch)
-        peaks = response_peaks(logits, batch["search"].shape[-1], self.model.total_stride)
+        peaks = response_peaks(logits, batch["search"].shape[-1], self.stride)
         centres = batch["box"][:, :2] + batch["box"][:, 2:] / 2
         err = (peaks - centres).norm(dim=1)
         loss = F.binary_cross_entropy_with_logits(logits.float(), labels, reduction="none")

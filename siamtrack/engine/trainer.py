@@ -17,6 +17,7 @@ from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
 from siamtrack.data.synthetic import worker_init
+from siamtrack.engine.distributed import DistInfo, max_parameter_divergence
 from siamtrack.engine.checkpoint import checkpoint_path, find_latest, load_checkpoint, save_checkpoint
 from siamtrack.engine.sampler import StepBatchSampler
 import siamtrack
@@ -34,6 +35,13 @@ def package_versions() -> dict[str, str]:
     # str(): torch.__version__ is a str subclass that weights_only loading refuses
     return {"siamtrack": siamtrack.__version__, "torch": str(torch.__version__), "numpy": numpy.__version__,
             "onnxruntime": onnxruntime.__version__, "python": platform.python_version()}
+
+
+class _NullWriter:
+    """Stands in for SummaryWriter on ranks that do not log."""
+
+    def __getattr__(self, _name):
+        return lambda *args, **kwargs: None
 
 
 class Interrupted(SystemExit):
@@ -113,22 +121,36 @@ class Trainer:
         run_dir: Folder for ``checkpoints/`` and ``tb/``.
         config: The resolved run configuration, stored in every checkpoint.
         seed: Seed of the batch order.
+        dist: This process's place in a DDP job (default: single process). Each
+            rank takes ``batch_size / world_size`` samples of every global batch;
+            only rank 0 logs and writes checkpoints.
     """
 
     def __init__(self, task: Task, train_set: Dataset, val_set: Dataset | None, cfg: TrainerConfig,
-                 optim: OptimConfig, run_dir: str | Path, config: dict[str, Any], seed: int = 0):
+                 optim: OptimConfig, run_dir: str | Path, config: dict[str, Any], seed: int = 0,
+                 dist: DistInfo | None = None):
         if cfg.precision not in PRECISIONS:
             raise ValueError(f"trainer.precision={cfg.precision!r}; expected one of {PRECISIONS}")
         self.task, self.train_set, self.cfg, self.optim_cfg = task, train_set, cfg, optim
         self.run_dir, self.config, self.seed = Path(run_dir), config, seed
+        self.dist = dist or DistInfo()
         self.device = resolve_device(cfg.device)
+        if self.device.type == "cuda" and self.dist.distributed:
+            self.device = torch.device("cuda", self.dist.local_rank)
         if cfg.nonfinite not in NONFINITE_POLICIES:
             raise ValueError(f"trainer.nonfinite={cfg.nonfinite!r}; expected one of {NONFINITE_POLICIES}")
         if cfg.precision == "fp16" and self.device.type != "cuda":
             raise ValueError("trainer.precision=fp16 needs CUDA; use bf16 on CPU")
         self.memory_format = torch.channels_last if cfg.channels_last else torch.contiguous_format
-        for module in task.modules().values():
+        # The unwrapped networks: checkpoints and eval/train switches use these.
+        self.modules = dict(task.modules())
+        for module in self.modules.values():
             module.to(self.device, memory_format=self.memory_format)
+        if self.dist.distributed:
+            from torch.nn.parallel import DistributedDataParallel as DDP
+
+            ids = [self.device.index] if self.device.type == "cuda" else None
+            task.wrap_modules(lambda m: DDP(m, device_ids=ids))
         self.optimizers = {name: self._build_optimizer(params) for name, params in task.param_groups().items()}
         decay = exponential_lr(optim.lr, optim.lr_end, cfg.max_steps)
         self.schedulers = {n: torch.optim.lr_scheduler.LambdaLR(o, decay) for n, o in self.optimizers.items()}
@@ -187,7 +209,9 @@ class Trainer:
 
     @property
     def writer(self):
-        """TensorBoard writer, created on first use."""
+        """TensorBoard writer, created on first use (rank 0 only; other ranks get a no-op)."""
+        if not self.dist.is_main:
+            return _NullWriter()
         if self._writer is None:
             from torch.utils.tensorboard import SummaryWriter
 
@@ -200,7 +224,7 @@ class Trainer:
         return {
             "step": self.step,
             "family": self.task.family,
-            "modules": {n: m.state_dict() for n, m in self.task.modules().items()},
+            "modules": {n: m.state_dict() for n, m in self.modules.items()},
             "optimizers": {n: o.state_dict() for n, o in self.optimizers.items()},
             "schedulers": {n: s.state_dict() for n, s in self.schedulers.items()},
             "scaler": self.scaler.state_dict() if self.scaler is not None else None,
@@ -211,13 +235,14 @@ class Trainer:
         }
 
     def save(self) -> Path:
-        """Write ``checkpoints/step_<step>.pt`` atomically and return its path."""
-        return save_checkpoint(checkpoint_path(self.run_dir / "checkpoints", self.step), self.state())
+        """Write ``checkpoints/step_<step>.pt`` atomically (rank 0 only) and return its path."""
+        path = checkpoint_path(self.run_dir / "checkpoints", self.step)
+        return save_checkpoint(path, self.state()) if self.dist.is_main else path
 
     def load(self, path: str | Path) -> None:
         """Restore everything :meth:`state` saved."""
         data = load_checkpoint(path, map_location=self.device)
-        for name, module in self.task.modules().items():
+        for name, module in self.modules.items():
             module.load_state_dict(data["modules"][name])
         for name, opt in self.optimizers.items():
             opt.load_state_dict(data["optimizers"][name])
@@ -246,7 +271,7 @@ class Trainer:
         """Average the task's per-sample validation values over the held-out pairs."""
         if not self.val_batches:
             return {}
-        modules = self.task.modules().values()
+        modules = self.modules.values()
         for m in modules:
             m.eval()
         sums: dict[str, float] = {}
@@ -261,24 +286,28 @@ class Trainer:
         return {k: v / count for k, v in sums.items()}
 
     def _log_val(self, metrics: dict[str, float], bar: tqdm | None) -> None:
+        if not self.dist.is_main:
+            return
         text = ", ".join(f"{k} {v:.4g}" for k, v in metrics.items())
         (bar.write if bar is not None else print)(f"val @ step {self.step}: {text}")
         for k, v in metrics.items():
             self.writer.add_scalar(f"val/{k}", v, self.step)
 
     def _log_images(self) -> None:
-        if not self.val_batches:
+        if not self.val_batches or not self.dist.is_main:
             return
-        for m in self.task.modules().values():
+        for m in self.modules.values():
             m.eval()
         for tag, img in self.task.images(self.val_batches[0]).items():
             self.writer.add_images(f"images/{tag}", img.float().cpu(), self.step)
-        for m in self.task.modules().values():
+        for m in self.modules.values():
             m.train()
 
     # ------------------------------------------------------------- run info
     def write_run_info(self) -> None:
         """``run_info.json``: seed, package versions and the resolved config of this run."""
+        if not self.dist.is_main:
+            return
         self.run_dir.mkdir(parents=True, exist_ok=True)
         info = {"seed": self.seed, "versions": package_versions(), "config": self.config}
         (self.run_dir / "run_info.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
@@ -327,18 +356,20 @@ class Trainer:
         self.maybe_resume()
         self.write_run_info()
         cfg = self.cfg
-        for m in self.task.modules().values():
+        for m in self.modules.values():
             m.train()
         initial = self.validate()
         if initial:
             self._log_val(initial, None)
-        sampler = StepBatchSampler(len(self.train_set), cfg.batch_size, self.seed, self.step, cfg.max_steps)
+        sampler = StepBatchSampler(len(self.train_set), cfg.batch_size, self.seed, self.step, cfg.max_steps,
+                                   rank=self.dist.rank, world_size=self.dist.world_size)
         loader = DataLoader(self.train_set, batch_sampler=sampler, num_workers=cfg.num_workers,
                             worker_init_fn=worker_init if cfg.num_workers else None,
                             # fork after cv2/OpenMP thread pools exist can deadlock the worker
                             multiprocessing_context="spawn" if cfg.num_workers else None,
                             pin_memory=self.device.type == "cuda")
-        bar = tqdm(total=cfg.max_steps, initial=self.step, disable=not cfg.progress, dynamic_ncols=True,
+        bar = tqdm(total=cfg.max_steps, initial=self.step, disable=not (cfg.progress and self.dist.is_main),
+                   dynamic_ncols=True,
                    desc=f"train {self.task.family}")
         try:
             with self._graceful_signals():
@@ -346,6 +377,11 @@ class Trainer:
             final = self.validate()
             if final:
                 self._log_val(final, bar)
+            if self.dist.distributed:
+                divergence = max_parameter_divergence(self.modules)
+                if self.dist.is_main:
+                    bar.write(f"DDP replicas agree: max |w - w_rank0| = {divergence:.3g} over "
+                              f"{self.dist.world_size} ranks")
         finally:
             bar.close()
             if self._writer is not None:
@@ -363,7 +399,7 @@ class Trainer:
                 sched.step()
             self.step += 1
             now = time.perf_counter()
-            inst = cfg.batch_size / max(now - last, 1e-9)
+            inst = cfg.batch_size / max(now - last, 1e-9)  # global pairs/s
             rate, last = (inst if rate is None else 0.9 * rate + 0.1 * inst), now
             lr = self.schedulers[next(iter(self.schedulers))].get_last_lr()[0]
             bar.update(1)
