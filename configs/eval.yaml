@@ -1,27 +1,65 @@
-# siamtrack-eval: one-pass (OTB / GOT-10k style) evaluation of an exported bundle and baselines.
-#   siamtrack-eval bundle=exported/siamfc benchmark=synthetic
+# siamtrack-eval: exported bundles and baselines side by side (one pass + VOT + detection + attributes).
+#   siamtrack-eval bundle=exported/demo baselines=[ncc,static,mil]
+#   siamtrack-eval bundle=[exported/a,exported/b] name=[a,b]
 #   siamtrack-eval bundle=null benchmark=otb root=/data/OTB100 baselines=[ncc,static]
+# Sweep tracker hyper-parameters without re-exporting (Hydra multirun; summary after the last job):
+#   siamtrack-eval -m bundle=exported/demo baselines=[] tracker.window_influence=0.1,0.3 sweep.metric=auc
 
-bundle: null           # exported bundle folder; null evaluates the baselines only
-name: null             # label of the bundle in the table and plots (default: the folder name)
+bundle: null           # an exported bundle folder or a list of them; null evaluates the baselines only
+name: null             # label(s) in the table and plots, aligned with bundle (default: the folder name)
+
+# Overrides of the bundles' tracker hyper-parameters (bundle.json "tracker" block), applied at load
+# time. null keeps the bundle's value. A key the bundle lacks is an error (another tracker family's
+# key, or a typo) unless tracker_allow_new=true; add keys not listed here with +tracker.<key>=value.
+tracker:
+  window_influence: null   # score-map (SiamFC) and SiamRPN
+  scale_step: null         # score-map
+  scale_penalty: null      # score-map
+  scale_lr: null           # score-map
+  penalty_k: null          # SiamRPN
+  lr: null                 # SiamRPN
+tracker_allow_new: false
 
 benchmark: synthetic   # synthetic | otb
 root: null             # otb: folder holding <name>/img/*.jpg + <name>/groundtruth_rect.txt
+attributes: null       # optional per-sequence tags file ("name tag tag" lines or JSON {name: [tags]})
 seed: 0                # synthetic: generator seed
 num_sequences: 20      # synthetic: number of clips
 length: 100            # synthetic: frames per clip
 
-baselines: [ncc]       # any of: ncc (template matching), static (stays at the initial box)
+baselines: [ncc]       # ncc (template matching), static (stays at the initial box), and OpenCV trackers
+                       # of this build that need no model (mil; kcf/csrt/... with opencv-contrib);
+                       # "opencv" = every available one
 ncc_search_factor: 2.0 # ncc search window side relative to the target side
 
-threads: null          # onnxruntime threads for the bundle (null: runtime default)
+protocols: [ope, vot]  # ope (one pass) always runs; vot adds the supervised reset-based protocol
+vot:
+  skip: 5              # re-initialise this many frames after a failure
+  burnin: 10           # frames left out of accuracy from every (re)initialisation on, init frame included
+  overlap: continuous  # continuous (IoU, no +1) | pixel_inclusive (VOT C code: inclusive pixels, frame-clipped)
+  eao_range: null      # [low, high] sequence lengths (VOT2016 [108, 371], VOT2017/18 [100, 356]);
+                       # null: from this benchmark's lengths (KDE, half the mass around the mode)
+detection:
+  iou_threshold: 0.5   # a reported box detects the target when IoU > this
+  score_threshold: null  # reported present when score >= this; null: every frame reported present
+
+sweep:
+  metric: auc          # ranking metric of the multirun summary (auc, eao, precision20, failures, best_f1, ...)
+
+threads: null          # onnxruntime threads for the bundles (null: runtime default)
 providers: null        # onnxruntime execution providers (null: runtime default)
 progress: true         # tqdm bars on stderr
 
-output: ${hydra:runtime.output_dir}   # where results.json, success.png, precision.png go
+output: ${hydra:runtime.output_dir}   # where results.json, the CSVs and the plots go
 
 hydra:
   run:
     dir: outputs/eval/${now:%Y-%m-%d_%H-%M-%S}
+  sweep:
+    dir: outputs/eval_sweep/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}
   job:
     chdir: false
+  callbacks:
+    sweep_summary:     # after a multirun: <sweep dir>/sweep_summary.{json,csv} + the best setting
+      _target_: siamtrack.eval.sweep.SweepSummaryCallback

@@ -87,7 +87,7 @@ def test_baselines_validate_input(tracker):
 def test_make_baseline():
     assert isinstance(make_baseline("ncc", search_factor=3.0), TemplateMatchingTracker)
     with pytest.raises(ValueError, match="unknown baseline"):
-        make_baseline("kcf")
+        make_baseline("no_such_tracker")
     with pytest.raises(ValueError, match="search_factor"):
         TemplateMatchingTracker(search_factor=1.0)
 
@@ -246,7 +246,9 @@ def test_eval_cli_rejects_nothing_to_do(tmp_path):
 
 def test_eval_package_does_not_import_torch():
     code = ("import sys, siamtrack.eval, siamtrack.eval.metrics, siamtrack.eval.baselines, "
-            "siamtrack.eval.runner, siamtrack.eval.otb, siamtrack.eval.report, siamtrack.cli.eval; "
+            "siamtrack.eval.runner, siamtrack.eval.otb, siamtrack.eval.report, siamtrack.cli.eval, "
+            "siamtrack.eval.vot, siamtrack.eval.detection, siamtrack.eval.sweep, siamtrack.eval.bundles, "
+            "siamtrack.eval.got10k_interop, siamtrack.runtime; "
             "bad = [m for m in ('torch', 'torchvision') if m in sys.modules]; "
             "assert not bad, bad")
     proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)

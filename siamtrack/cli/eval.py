@@ -1,74 +1,187 @@
-"""``siamtrack-eval``: evaluate an exported bundle and/or baselines on a benchmark.
+"""``siamtrack-eval``: evaluate exported bundles and baselines side by side on a benchmark.
 
-Prints the table, writes ``success.png``, ``precision.png`` and ``results.json``
-to ``output`` (see ``configs/eval.yaml``). The runtime and the synthetic
-generator are imported only when needed, so baseline-only OTB runs need neither.
+Prints one table (rows = trackers, columns = metrics) and writes to ``output``
+(see ``configs/eval.yaml``): ``results.json`` (every figure), ``summary.csv``,
+``sequences.csv``, ``attributes.csv``, ``curves.csv`` and the plots
+(``success.png``, ``precision.png``, ``norm_precision.png``, ``attributes.png``,
+``eao.png``, ``pr.png``).
+
+Examples::
+
+    siamtrack-eval bundle=exported/demo baselines=[ncc,static,mil]
+    siamtrack-eval bundle=[exported/a,exported/b] name=[a,b] protocols=[ope]
+    siamtrack-eval bundle=null benchmark=otb root=/data/OTB100 attributes=/data/otb_attrs.txt
+    siamtrack-eval -m bundle=exported/demo baselines=[] tracker.window_influence=0.1,0.3 \\
+        tracker.scale_lr=0.4,0.6 sweep.metric=eao
+
+With ``-m`` (Hydra multirun) each job writes its results into its own
+``<sweep dir>/<job>/`` and, after the last job,
+:class:`siamtrack.eval.sweep.SweepSummaryCallback` writes
+``sweep_summary.json`` / ``.csv`` and prints the best setting.
+
+The runtime (onnxruntime) and the synthetic generator are imported only when
+needed, so baseline-only OTB runs need neither; torch is never imported.
 """
 
 from __future__ import annotations
 
 import functools
+import sys
 from pathlib import Path
 from typing import Callable
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from siamtrack.cli._hydra import run_hydra
 from siamtrack.data.sequence import Sequence
-from siamtrack.eval.baselines import BASELINES, TemplateMatchingTracker, make_baseline
-from siamtrack.eval.report import print_table, save_json, save_plots
+from siamtrack.eval.baselines import BASELINES, TemplateMatchingTracker, available_opencv_trackers, make_baseline
+from siamtrack.eval.detection import DetectionSettings
+from siamtrack.eval.report import print_table, save_csv, save_json, save_plots
 from siamtrack.eval.runner import Tracker, evaluate_trackers
+from siamtrack.eval.vot import VotSettings
+
+_PROTOCOLS = ("ope", "vot")
 
 
 def load_benchmark(cfg: DictConfig) -> list[Sequence]:
-    """The sequences named by ``cfg.benchmark`` (``synthetic`` or ``otb``)."""
+    """The sequences named by ``cfg.benchmark`` (``synthetic`` or ``otb``), with their attribute tags."""
     if cfg.benchmark == "synthetic":
         from siamtrack.data.sequences import synthetic_benchmark
 
-        return synthetic_benchmark(seed=int(cfg.seed), num_sequences=int(cfg.num_sequences),
-                                   length=int(cfg.length))
-    if cfg.benchmark == "otb":
+        sequences = synthetic_benchmark(seed=int(cfg.seed), num_sequences=int(cfg.num_sequences),
+                                        length=int(cfg.length))
+    elif cfg.benchmark == "otb":
         if not cfg.root:
             raise ValueError("benchmark=otb needs root=<folder of OTB sequences>")
         from siamtrack.eval.otb import load_otb
 
-        return load_otb(cfg.root)
-    raise ValueError(f"unknown benchmark {cfg.benchmark!r}; choose synthetic or otb")
+        sequences = load_otb(cfg.root)
+    else:
+        raise ValueError(f"unknown benchmark {cfg.benchmark!r}; choose synthetic or otb")
+    if cfg.get("attributes"):
+        from siamtrack.eval.otb import apply_attributes, load_attributes
+
+        unknown = apply_attributes(sequences, load_attributes(cfg.attributes))
+        if unknown:
+            print(f"warning: {cfg.attributes} names sequences not in the benchmark: {unknown}", file=sys.stderr)
+    return sequences
+
+
+def _as_list(value) -> list:
+    if value is None:
+        return []
+    if isinstance(value, (list, tuple, ListConfig)):
+        return list(value)
+    return [value]
+
+
+def _baseline_names(cfg: DictConfig) -> list[str]:
+    names = []
+    for name in _as_list(cfg.baselines):
+        # "opencv" stands for every model-free OpenCV tracker this build has (none is an error
+        # only if asked for by name, so the same command works across OpenCV builds).
+        names += available_opencv_trackers() if name == "opencv" else [str(name)]
+    return list(dict.fromkeys(names))
 
 
 def _baseline_factory(name: str, cfg: DictConfig) -> Callable[[], Tracker]:
     if BASELINES.get(name) is TemplateMatchingTracker:
         return functools.partial(make_baseline, name, search_factor=float(cfg.ncc_search_factor))
-    make_baseline(name)  # fail now, before any tracking, on an unknown name
+    make_baseline(name)  # fail now, before any tracking, on an unknown or unavailable name
     return functools.partial(make_baseline, name)
 
 
-def build_trackers(cfg: DictConfig) -> dict[str, Callable[[], Tracker]]:
-    """Tracker name → factory of fresh trackers: the bundle (if any), then the baselines."""
-    trackers: dict[str, Callable[[], Tracker]] = {}
-    if cfg.bundle:
-        from siamtrack.runtime import load_tracker
+def _tracker_overrides(cfg: DictConfig) -> dict:
+    tracker = cfg.get("tracker")
+    if not tracker:
+        return {}
+    values = OmegaConf.to_container(tracker, resolve=True) if isinstance(tracker, DictConfig) else dict(tracker)
+    return {str(k): v for k, v in values.items() if v is not None}  # null: keep the bundle's value
 
-        bundle = Path(cfg.bundle)
+
+def _unique_name(name: str, taken: dict) -> str:
+    out, k = name, 2
+    while out in taken:
+        out, k = f"{name}#{k}", k + 1
+    return out
+
+
+def build_trackers_with_info(cfg: DictConfig) -> tuple[dict[str, Callable[[], Tracker]], dict[str, dict]]:
+    """Tracker name → factory of fresh trackers, and name → description (kind, bundle, overrides).
+
+    Bundles first (``bundle`` may be one path or a list; ``name`` likewise),
+    with the ``tracker`` overrides applied to each, then the baselines.
+    """
+    trackers: dict[str, Callable[[], Tracker]] = {}
+    info: dict[str, dict] = {}
+    bundles = [str(b) for b in _as_list(cfg.bundle)]
+    names = [str(n) for n in _as_list(cfg.name)]
+    if names and len(names) != len(bundles):
+        raise ValueError(f"name has {len(names)} entries for {len(bundles)} bundle(s)")
+    overrides = _tracker_overrides(cfg)
+    if bundles:
+        from siamtrack.eval.bundles import BundleTrackerFactory
+
         providers = list(cfg.providers) if cfg.providers else None
-        trackers[cfg.name or bundle.name] = functools.partial(
-            load_tracker, bundle, providers=providers, threads=cfg.threads)
-    for name in cfg.baselines or []:
+        for i, bundle in enumerate(bundles):
+            factory = BundleTrackerFactory(bundle, overrides, providers=providers, threads=cfg.threads,
+                                           allow_new_keys=bool(cfg.get("tracker_allow_new", False)))
+            name = _unique_name(names[i] if names else Path(bundle).name, trackers)
+            trackers[name], info[name] = factory, factory.info()
+    elif overrides:
+        raise ValueError(f"tracker overrides {overrides} given but no bundle to apply them to")
+    for name in _baseline_names(cfg):
         trackers[name] = _baseline_factory(name, cfg)
+        info[name] = {"kind": "baseline", "baseline": name}
     if not trackers:
-        raise ValueError("nothing to evaluate: give bundle=<dir> and/or baselines=[ncc,static]")
-    return trackers
+        raise ValueError("nothing to evaluate: give bundle=<dir> and/or baselines=[ncc,static,mil]")
+    return trackers, info
+
+
+def build_trackers(cfg: DictConfig) -> dict[str, Callable[[], Tracker]]:
+    """Tracker name → factory of fresh trackers: the bundles (if any), then the baselines."""
+    return build_trackers_with_info(cfg)[0]
+
+
+def vot_settings(cfg: DictConfig) -> VotSettings | None:
+    """The VOT protocol settings, or ``None`` if ``vot`` is not among ``cfg.protocols``."""
+    protocols = [str(p) for p in _as_list(cfg.protocols)]
+    bad = sorted(set(protocols) - set(_PROTOCOLS))
+    if bad:
+        raise ValueError(f"unknown protocol(s) {bad}; choose from {list(_PROTOCOLS)} (ope always runs)")
+    if "vot" not in protocols:
+        return None
+    v = cfg.vot
+    rng = v.get("eao_range")
+    return VotSettings(skip=int(v.skip), burnin=int(v.burnin), overlap=str(v.overlap),
+                       eao_range=None if rng in (None, "auto") else (int(rng[0]), int(rng[1])))
+
+
+def _task_overrides() -> list[str]:
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return list(HydraConfig.get().overrides.task)
+    except (ImportError, ValueError):  # called outside a Hydra app (tests)
+        return []
 
 
 def _eval(cfg: DictConfig) -> None:
-    trackers = build_trackers(cfg)  # before loading data: config errors should be cheap
+    trackers, info = build_trackers_with_info(cfg)  # before loading data: config errors should be cheap
+    vot = vot_settings(cfg)
+    det = cfg.detection
+    detection = DetectionSettings(iou_threshold=float(det.iou_threshold),
+                                  score_threshold=None if det.score_threshold is None else float(det.score_threshold))
     sequences = load_benchmark(cfg)
-    results = evaluate_trackers(trackers, sequences, progress=bool(cfg.progress))
+    results = evaluate_trackers(trackers, sequences, progress=bool(cfg.progress), vot=vot, detection=detection,
+                                info=info)
     print_table(results)
     out = Path(cfg.output)
     plots = save_plots(results, out)
-    path = save_json(results, out / "results.json", extra={"config": OmegaConf.to_container(cfg, resolve=True)})
-    print(f"wrote {path}, {plots[0].name}, {plots[1].name} to {out}")
+    csvs = save_csv(results, out)
+    path = save_json(results, out / "results.json",
+                     extra={"config": OmegaConf.to_container(cfg, resolve=True), "overrides": _task_overrides()})
+    print(f"wrote {path.name}, {', '.join(p.name for p in csvs + plots)} to {out}")
 
 
 def main() -> None:

@@ -1,11 +1,21 @@
 """Reference trackers that need no model: the floor every learned tracker must beat.
 
-Both follow the tracker protocol of :mod:`siamtrack.runtime`:
+All follow the tracker protocol of :mod:`siamtrack.runtime`:
 ``init(frame, box)`` then ``update(frame) -> (box, score)``.
+
+* ``static``: stays at the initial box (the floor);
+* ``ncc``: normalised cross-correlation template matching (``cv2.matchTemplate``);
+* OpenCV's built-in trackers that need no downloaded model (MIL, and KCF /
+  CSRT / MOSSE / Boosting / MedianFlow / TLD where the installed OpenCV build
+  has them, e.g. ``opencv-contrib``): names ``mil``, ``kcf``, ``csrt`` ...;
+  :func:`available_opencv_trackers` tells which ones this build offers.
+  DaSiamRPN, Nano, Vit and GOTURN are left out on purpose: they need model
+  files that would have to be downloaded.
 """
 
 from __future__ import annotations
 
+import functools
 from typing import Callable
 
 import cv2
@@ -13,7 +23,8 @@ import numpy as np
 
 from siamtrack.geometry import box_center, validate_box
 
-__all__ = ["StaticTracker", "TemplateMatchingTracker", "BASELINES", "make_baseline"]
+__all__ = ["StaticTracker", "TemplateMatchingTracker", "OpenCVTracker", "OPENCV_TRACKERS",
+           "available_opencv_trackers", "available_baselines", "BASELINES", "make_baseline"]
 
 
 def _to_gray(frame: np.ndarray) -> np.ndarray:
@@ -134,21 +145,126 @@ class TemplateMatchingTracker:
         return self._box.copy(), score
 
 
-#: Baselines by the names the eval CLI accepts.
-BASELINES: dict[str, Callable[..., object]] = {
-    "ncc": TemplateMatchingTracker,
-    "static": StaticTracker,
+#: OpenCV trackers that need no model file, by CLI name → OpenCV class name.
+OPENCV_TRACKERS: dict[str, str] = {
+    "mil": "TrackerMIL",
+    "kcf": "TrackerKCF",
+    "csrt": "TrackerCSRT",
+    "mosse": "TrackerMOSSE",
+    "boosting": "TrackerBoosting",
+    "medianflow": "TrackerMedianFlow",
+    "tld": "TrackerTLD",
 }
 
 
-def make_baseline(name: str, **kwargs) -> object:
-    """Build a baseline tracker by name (``"ncc"`` or ``"static"``).
+def _opencv_factory(name: str) -> Callable[[], object] | None:
+    """The ``cv2`` constructor of tracker ``name``, or ``None`` if this build lacks it.
+
+    Looks in ``cv2`` (4.5.1+ main module, ``TrackerX_create`` or ``TrackerX.create``)
+    and then ``cv2.legacy`` (contrib builds keep MOSSE, Boosting, MedianFlow, TLD there).
+    """
+    cls = OPENCV_TRACKERS[name]
+    for module in (cv2, getattr(cv2, "legacy", None)):
+        if module is None:
+            continue
+        create = getattr(module, f"{cls}_create", None)
+        if create is None and hasattr(module, cls):
+            create = getattr(getattr(module, cls), "create", None)
+        if create is not None:
+            return create
+    return None
+
+
+def available_opencv_trackers() -> list[str]:
+    """Names from :data:`OPENCV_TRACKERS` that this OpenCV build can construct."""
+    out = []
+    for name in OPENCV_TRACKERS:
+        create = _opencv_factory(name)
+        if create is None:
+            continue
+        try:  # a constructor may exist but fail at run time (e.g. a stub); probe it once
+            create()
+        except cv2.error:
+            continue
+        out.append(name)
+    return out
+
+
+class OpenCVTracker:
+    """An OpenCV built-in tracker behind the siamtrack protocol.
+
+    OpenCV trackers work on integer ``cv::Rect`` boxes: the initial box is
+    rounded to whole pixels (which, with siamtrack's "pixel ``i`` covers
+    ``[i, i + 1)``" convention, is the same rectangle up to rounding), and
+    they give no confidence, so the score is 1 while OpenCV reports success
+    and 0 when it reports a loss -- in which case the last box is kept.
+
+    Args:
+        name: A key of :data:`OPENCV_TRACKERS` available in this build.
 
     Raises:
-        ValueError: for an unknown name.
+        ValueError: if the tracker is unknown or not in this OpenCV build.
+    """
+
+    def __init__(self, name: str = "mil") -> None:
+        if name not in OPENCV_TRACKERS:
+            raise ValueError(f"unknown OpenCV tracker {name!r}; known: {sorted(OPENCV_TRACKERS)}")
+        self._create = _opencv_factory(name)
+        if self._create is None:
+            raise ValueError(f"OpenCV {cv2.__version__} has no {OPENCV_TRACKERS[name]} (needs opencv-contrib?); "
+                             f"available here: {available_opencv_trackers()}")
+        self.name = name
+        self._tracker = None
+        self._box: np.ndarray | None = None
+
+    def init(self, frame: np.ndarray, box) -> None:
+        """Start a new OpenCV tracker on ``frame`` (``[H, W, 3]`` uint8 BGR) at ``box`` ``(x, y, w, h)``."""
+        _to_gray(frame)  # same input checks as the other baselines
+        self._box = validate_box(box, "init box")
+        x, y = int(round(self._box[0])), int(round(self._box[1]))
+        w, h = max(1, int(round(self._box[2]))), max(1, int(round(self._box[3])))
+        self._tracker = self._create()  # a fresh object: OpenCV trackers cannot be re-initialised reliably
+        self._tracker.init(np.ascontiguousarray(frame), (x, y, w, h))
+
+    def update(self, frame: np.ndarray) -> tuple[np.ndarray, float]:
+        """Track into ``frame``.
+
+        Returns:
+            ``([4] float64 xywh, score)`` with score 1.0 (found) or 0.0 (lost; last box kept).
+        """
+        if self._tracker is None or self._box is None:
+            raise RuntimeError("OpenCVTracker.update called before init")
+        _to_gray(frame)
+        ok, rect = self._tracker.update(np.ascontiguousarray(frame))
+        if ok and rect[2] > 0 and rect[3] > 0:
+            self._box = np.asarray(rect, dtype=np.float64)
+            return self._box.copy(), 1.0
+        return self._box.copy(), 0.0
+
+
+#: Baselines by the names the eval CLI accepts (OpenCV ones whether or not this build has them;
+#: :func:`available_baselines` filters).
+BASELINES: dict[str, Callable[..., object]] = {
+    "ncc": TemplateMatchingTracker,
+    "static": StaticTracker,
+    **{name: functools.partial(OpenCVTracker, name) for name in OPENCV_TRACKERS},
+}
+
+
+def available_baselines() -> list[str]:
+    """Baseline names usable with this OpenCV build: ``ncc``, ``static`` and the available OpenCV ones."""
+    return ["ncc", "static", *available_opencv_trackers()]
+
+
+def make_baseline(name: str, **kwargs) -> object:
+    """Build a baseline tracker by name (``"ncc"``, ``"static"``, ``"mil"``, ...).
+
+    Raises:
+        ValueError: for an unknown name or an OpenCV tracker missing from this build.
     """
     try:
         factory = BASELINES[name]
     except KeyError:
-        raise ValueError(f"unknown baseline {name!r}; choose from {sorted(BASELINES)}") from None
+        raise ValueError(f"unknown baseline {name!r}; choose from {sorted(BASELINES)} "
+                         f"(available in this OpenCV build: {available_baselines()})") from None
     return factory(**kwargs)

@@ -3,15 +3,26 @@
 Conventions (see DESIGN.md, "Metrics"):
 
 * Boxes are ``(x, y, w, h)`` in continuous coordinates; IoU has no ``+1``
-  (:func:`siamtrack.geometry.iou_xywh`).
+  (:func:`siamtrack.geometry.iou_xywh`) and is clipped to ``[0, 1]`` (floating
+  point can put a box's IoU with itself an ulp above 1).
 * Frame 0 is the initialisation: its prediction is replaced by the ground truth
   and it counts as a perfect frame, as in the GOT-10k toolkit.
 * Success curve: fraction of frames with IoU **strictly greater** than each of
   21 thresholds in ``[0, 1]``; AUC is the mean of that curve.
 * Precision curve: fraction of frames with centre error **at most** each of
   ``0 … 50`` pixels; precision@20 is the 20-pixel point.
-* A frame whose ground-truth row contains NaN (target absent or unannotated) is
-  left out of every average and counted in ``num_excluded``.
+* A frame whose ground truth is absent -- a row containing NaN (unannotated or
+  target not visible) or an empty box (``w <= 0`` or ``h <= 0``, how some
+  datasets mark a target out of view) -- is left out of every overlap /
+  centre-error average and counted in ``num_excluded`` (see
+  :func:`target_present`). Detection-style metrics
+  (:mod:`siamtrack.eval.detection`) do use those frames, as negatives.
+* Normalised precision (TrackingNet, Müller et al. 2018): the centre error is
+  divided per axis by the ground-truth size, ``hypot(dx / w_gt, dy / h_gt)``,
+  so it no longer favours large targets; its curve spans ``0 … 0.5`` in 51
+  steps with "at most" thresholds, and tables report the 0.2 point
+  (``norm_precision20``, as pytracking reports LaSOT / TrackingNet) while the
+  curve's mean is kept as ``norm_precision_auc``.
 * Over a benchmark, curves are computed per sequence and then averaged, so every
   sequence weighs the same whatever its length.
 """
@@ -31,7 +42,11 @@ __all__ = [
     "PRECISION_PIXELS",
     "SUCCESS_IOU",
     "iou_xywh",
+    "NORM_PRECISION_THRESHOLDS",
+    "NORM_PRECISION_AT",
+    "target_present",
     "center_error",
+    "normalized_center_error",
     "success_curve",
     "success_auc",
     "precision_curve",
@@ -39,6 +54,7 @@ __all__ = [
     "AggregateMetrics",
     "evaluate_sequence",
     "aggregate",
+    "aggregate_by_attribute",
 ]
 
 #: IoU thresholds of the success plot (GOT-10k / OTB: 21 points in [0, 1]).
@@ -49,6 +65,25 @@ PRECISION_THRESHOLDS: np.ndarray = np.arange(0, 51, dtype=np.float64)
 PRECISION_PIXELS: float = 20.0
 #: The success rate reported in tables: IoU strictly above this value.
 SUCCESS_IOU: float = 0.5
+#: Thresholds of the normalised precision curve (error in ground-truth sizes).
+NORM_PRECISION_THRESHOLDS: np.ndarray = np.linspace(0.0, 0.5, 51)
+#: The normalised precision reported in tables: normalised error at most this value.
+NORM_PRECISION_AT: float = 0.2
+
+
+def target_present(gt: np.ndarray) -> np.ndarray:
+    """Which ground-truth rows hold a target.
+
+    Args:
+        gt: ``[..., 4]`` ground-truth ``(x, y, w, h)`` boxes.
+
+    Returns:
+        ``[...]`` bool: True where the row is finite with ``w > 0`` and ``h > 0``;
+        False for NaN rows and empty boxes (the target is absent or unannotated).
+    """
+    gt = np.asarray(gt, dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        return np.isfinite(gt).all(axis=-1) & (gt[..., 2] > 0) & (gt[..., 3] > 0)
 
 
 def center_error(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
@@ -62,6 +97,22 @@ def center_error(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
         ``[T]`` centre errors in pixels (NaN where either box has NaN).
     """
     diff = box_center(pred) - box_center(gt)
+    return np.hypot(diff[..., 0], diff[..., 1])
+
+
+def normalized_center_error(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    """Centre error measured in ground-truth sizes (TrackingNet's normalised precision).
+
+    Args:
+        pred: ``[T, 4]`` predicted ``(x, y, w, h)`` boxes.
+        gt: ``[T, 4]`` ground-truth boxes with positive ``w`` and ``h``.
+
+    Returns:
+        ``[T]`` ``hypot((cx_p - cx_g) / w_g, (cy_p - cy_g) / h_g)``; 0.5 means half a
+        target size away.
+    """
+    gt = np.asarray(gt, dtype=np.float64)
+    diff = (box_center(pred) - box_center(gt)) / gt[..., 2:]
     return np.hypot(diff[..., 0], diff[..., 1])
 
 
@@ -129,9 +180,15 @@ class SequenceMetrics:
         mean_iou: Mean IoU over valid frames.
         cle: Mean centre location error over valid frames, in pixels.
         num_frames: Frames in the sequence, excluded ones included.
-        num_excluded: Frames left out because their ground truth is NaN.
+        num_excluded: Frames left out because their ground truth is absent.
+        norm_errors: ``[T]`` normalised centre errors; NaN on excluded frames.
+        norm_precision: ``[N]`` normalised precision curve over ``norm_precision_thresholds``.
+        norm_precision20: Fraction of valid frames with normalised error ≤ 0.2.
+        norm_precision_auc: Mean of ``norm_precision``.
+        attributes: The sequence's attribute tags.
         success_thresholds: ``[K]`` IoU thresholds.
         precision_thresholds: ``[P]`` pixel thresholds.
+        norm_precision_thresholds: ``[N]`` normalised-error thresholds.
     """
 
     name: str
@@ -146,8 +203,14 @@ class SequenceMetrics:
     cle: float
     num_frames: int
     num_excluded: int
+    norm_errors: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    norm_precision: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    norm_precision20: float = float("nan")
+    norm_precision_auc: float = float("nan")
+    attributes: tuple[str, ...] = ()
     success_thresholds: np.ndarray = field(default_factory=lambda: SUCCESS_THRESHOLDS.copy())
     precision_thresholds: np.ndarray = field(default_factory=lambda: PRECISION_THRESHOLDS.copy())
+    norm_precision_thresholds: np.ndarray = field(default_factory=lambda: NORM_PRECISION_THRESHOLDS.copy())
 
     def to_dict(self) -> dict:
         """Plain-Python view (lists and floats), ready for JSON."""
@@ -171,6 +234,10 @@ class AggregateMetrics:
         num_excluded: Frames excluded over all sequences.
         success_thresholds: ``[K]`` IoU thresholds.
         precision_thresholds: ``[P]`` pixel thresholds.
+        norm_precision: ``[N]`` mean of the per-sequence normalised precision curves.
+        norm_precision20: Mean per-sequence normalised precision at 0.2.
+        norm_precision_auc: Mean of ``norm_precision``.
+        norm_precision_thresholds: ``[N]`` normalised-error thresholds.
     """
 
     success: np.ndarray
@@ -185,6 +252,10 @@ class AggregateMetrics:
     num_excluded: int
     success_thresholds: np.ndarray
     precision_thresholds: np.ndarray
+    norm_precision: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    norm_precision20: float = float("nan")
+    norm_precision_auc: float = float("nan")
+    norm_precision_thresholds: np.ndarray = field(default_factory=lambda: NORM_PRECISION_THRESHOLDS.copy())
 
     def to_dict(self) -> dict:
         """Plain-Python view (lists and floats), ready for JSON."""
@@ -207,8 +278,9 @@ def _check_boxes(pred: np.ndarray, gt: np.ndarray) -> tuple[np.ndarray, np.ndarr
     gt = np.asarray(gt, dtype=np.float64)
     if pred.ndim != 2 or pred.shape[1] != 4 or pred.shape != gt.shape or len(gt) == 0:
         raise ValueError(f"pred and gt must both be [T, 4] with T >= 1, got {pred.shape} and {gt.shape}")
-    if np.isnan(gt[0]).any():
-        raise ValueError("ground truth of frame 0 (the initialisation) must not be NaN")
+    if not target_present(gt[0]):
+        raise ValueError("ground truth of frame 0 (the initialisation) must be a box with positive size, "
+                         f"got {gt[0].tolist()} (NaN / empty boxes mark absent targets)")
     # A tracker must output a box on every frame; a silent NaN would otherwise count as a
     # miss or vanish from averages depending on the metric, so refuse it loudly.
     bad = np.flatnonzero(~np.isfinite(pred[1:]).all(axis=1)) + 1
@@ -220,15 +292,20 @@ def _check_boxes(pred: np.ndarray, gt: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 def evaluate_sequence(pred: np.ndarray, gt: np.ndarray, name: str = "",
                       success_thresholds: np.ndarray = SUCCESS_THRESHOLDS,
-                      precision_thresholds: np.ndarray = PRECISION_THRESHOLDS) -> SequenceMetrics:
+                      precision_thresholds: np.ndarray = PRECISION_THRESHOLDS,
+                      attributes: Iterable[str] = (),
+                      norm_precision_thresholds: np.ndarray = NORM_PRECISION_THRESHOLDS) -> SequenceMetrics:
     """One-pass metrics of one sequence.
 
     Args:
         pred: ``[T, 4]`` predicted ``(x, y, w, h)``; row 0 is replaced by ``gt[0]``.
-        gt: ``[T, 4]`` ground truth; rows containing NaN are excluded and counted.
+        gt: ``[T, 4]`` ground truth; absent rows (NaN or empty box, see
+            :func:`target_present`) are excluded and counted.
         name: Sequence name to carry along.
         success_thresholds: ``[K]`` IoU thresholds.
         precision_thresholds: ``[P]`` pixel thresholds.
+        attributes: The sequence's tags, carried along for per-attribute breakdowns.
+        norm_precision_thresholds: ``[N]`` normalised-error thresholds.
 
     Returns:
         The sequence's :class:`SequenceMetrics`.
@@ -239,12 +316,17 @@ def evaluate_sequence(pred: np.ndarray, gt: np.ndarray, name: str = "",
     """
     pred, gt = _check_boxes(pred, gt)
     pred[0] = gt[0]
-    valid = ~np.isnan(gt).any(axis=1)
+    valid = target_present(gt)
     ious = np.full(len(gt), np.nan)
     errors = np.full(len(gt), np.nan)
-    ious[valid] = iou_xywh(pred[valid], gt[valid])
+    norm_errors = np.full(len(gt), np.nan)
+    # Clipped to [0, 1] as the GOT-10k toolkit does: for fractional boxes, rounding can put a
+    # box's IoU with itself an ulp above 1, which would pass the success threshold 1.0.
+    ious[valid] = np.clip(iou_xywh(pred[valid], gt[valid]), 0.0, 1.0)
     errors[valid] = center_error(pred[valid], gt[valid])
+    norm_errors[valid] = normalized_center_error(pred[valid], gt[valid])
     success = success_curve(ious[valid], success_thresholds)
+    norm_curve = precision_curve(norm_errors[valid], norm_precision_thresholds)
     return SequenceMetrics(
         name=name,
         ious=ious,
@@ -258,8 +340,14 @@ def evaluate_sequence(pred: np.ndarray, gt: np.ndarray, name: str = "",
         cle=float(np.mean(errors[valid])),
         num_frames=int(len(gt)),
         num_excluded=int(np.count_nonzero(~valid)),
+        norm_errors=norm_errors,
+        norm_precision=norm_curve,
+        norm_precision20=float(np.mean(norm_errors[valid] <= NORM_PRECISION_AT)),
+        norm_precision_auc=float(np.mean(norm_curve)),
+        attributes=tuple(attributes),
         success_thresholds=np.asarray(success_thresholds, dtype=np.float64).copy(),
         precision_thresholds=np.asarray(precision_thresholds, dtype=np.float64).copy(),
+        norm_precision_thresholds=np.asarray(norm_precision_thresholds, dtype=np.float64).copy(),
     )
 
 
@@ -281,13 +369,15 @@ def aggregate(results: Iterable[SequenceMetrics]) -> AggregateMetrics:
     first = results[0]
     for r in results[1:]:
         if not (np.array_equal(r.success_thresholds, first.success_thresholds)
-                and np.array_equal(r.precision_thresholds, first.precision_thresholds)):
+                and np.array_equal(r.precision_thresholds, first.precision_thresholds)
+                and np.array_equal(r.norm_precision_thresholds, first.norm_precision_thresholds)):
             raise ValueError(f"aggregate: sequence {r.name!r} uses different thresholds")
 
     def mean_of(attr: str) -> float:
         return float(np.mean([getattr(r, attr) for r in results]))
 
     success = np.mean([r.success for r in results], axis=0)
+    norm = np.mean([r.norm_precision for r in results], axis=0)
     return AggregateMetrics(
         success=success,
         precision=np.mean([r.precision for r in results], axis=0),
@@ -301,4 +391,28 @@ def aggregate(results: Iterable[SequenceMetrics]) -> AggregateMetrics:
         num_excluded=sum(r.num_excluded for r in results),
         success_thresholds=first.success_thresholds.copy(),
         precision_thresholds=first.precision_thresholds.copy(),
+        norm_precision=norm,
+        norm_precision20=mean_of("norm_precision20"),
+        norm_precision_auc=float(np.mean(norm)),
+        norm_precision_thresholds=first.norm_precision_thresholds.copy(),
     )
+
+
+def aggregate_by_attribute(results: Iterable[SequenceMetrics]) -> dict[str, AggregateMetrics]:
+    """Per-attribute breakdown: :func:`aggregate` over the sequences carrying each tag.
+
+    Attributes are per sequence (the synthetic clips' tags, or an attributes
+    file for real data), so a sequence counts fully in every attribute it has.
+
+    Args:
+        results: Per-sequence metrics with their ``attributes``.
+
+    Returns:
+        ``{"all": every sequence, tag: sequences with that tag, ...}``, tags sorted;
+        a tag no sequence carries is absent.
+    """
+    results = list(results)
+    out = {"all": aggregate(results)}
+    for tag in sorted({t for r in results for t in r.attributes}):
+        out[tag] = aggregate([r for r in results if tag in r.attributes])
+    return out

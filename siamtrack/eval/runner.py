@@ -1,20 +1,28 @@
-"""Run trackers over sequences (one-pass evaluation) and score them.
+"""Run trackers over sequences and score them: one pass, VOT supervised, detection, per attribute.
 
 Trackers are judged only through the protocol below, so the same runner serves
 ONNX bundles (:func:`siamtrack.runtime.load_tracker`) and the baselines.
+
+Every tracker always gets the one-pass run (OTB / GOT-10k metrics, plus the
+detection view and the per-attribute breakdown computed from the same boxes
+and scores); the VOT supervised protocol is a second pass over the frames and
+runs only when :class:`~siamtrack.eval.vot.VotSettings` are given.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Callable, Iterable, Mapping, Protocol
 
 import numpy as np
 from tqdm.auto import tqdm
 
 from siamtrack.data.sequence import Sequence
-from siamtrack.eval.metrics import AggregateMetrics, SequenceMetrics, aggregate, evaluate_sequence
+from siamtrack.eval.detection import DetectionMetrics, DetectionSettings, detection_metrics
+from siamtrack.eval.metrics import (AggregateMetrics, SequenceMetrics, aggregate, aggregate_by_attribute,
+                                    evaluate_sequence)
+from siamtrack.eval.vot import VotBenchmark, VotSettings, run_vot_sequence, score_vot
 
 __all__ = ["Tracker", "RunResult", "BenchmarkResult", "run_sequence", "run_benchmark", "evaluate_trackers"]
 
@@ -54,13 +62,21 @@ class BenchmarkResult:
         sequences: Per-sequence metrics, in benchmark order.
         runs: Per-sequence raw outputs, aligned with ``sequences``.
         aggregate: Per-sequence curves averaged.
-        fps: Mean of the per-sequence FPS.
+        fps: Mean of the per-sequence FPS (one-pass run).
+        attributes: ``{"all": aggregate, tag: aggregate over the sequences with that tag}``.
+        detection: Detection view of the one-pass run (``None`` if not computed).
+        vot: Supervised-protocol results (``None`` unless requested).
+        info: Free-form description of the tracker (kind, bundle path, overrides), kept in JSON.
     """
 
     sequences: list[SequenceMetrics]
     runs: list[RunResult]
     aggregate: AggregateMetrics
     fps: float
+    attributes: dict[str, AggregateMetrics] = field(default_factory=dict)
+    detection: DetectionMetrics | None = None
+    vot: VotBenchmark | None = None
+    info: dict = field(default_factory=dict)
 
 
 def _timed(fn: Callable, *args):
@@ -101,14 +117,18 @@ def run_sequence(tracker: Tracker, seq: Sequence) -> RunResult:
 
 
 def run_benchmark(make_tracker: Callable[[], Tracker], sequences: Iterable[Sequence],
-                  progress: bool = True, desc: str = "eval") -> BenchmarkResult:
+                  progress: bool = True, desc: str = "eval", vot: VotSettings | None = None,
+                  detection: DetectionSettings | None = DetectionSettings()) -> BenchmarkResult:
     """Run a fresh tracker on every sequence and score the results.
 
     Args:
-        make_tracker: Builds a new tracker; called once per sequence so no state leaks.
+        make_tracker: Builds a new tracker; called once per sequence and protocol
+            so no state leaks between sequences.
         sequences: The benchmark.
         progress: Show a tqdm bar (on stderr).
         desc: Label of the progress bar.
+        vot: Also run the VOT supervised protocol with these settings.
+        detection: Thresholds of the detection view (``None``: skip it).
 
     Returns:
         The :class:`BenchmarkResult`.
@@ -122,20 +142,37 @@ def run_benchmark(make_tracker: Callable[[], Tracker], sequences: Iterable[Seque
     for seq in bar:
         run = run_sequence(make_tracker(), seq)
         runs.append(run)
-        metrics.append(evaluate_sequence(run.boxes, seq.boxes, name=seq.name))
+        metrics.append(evaluate_sequence(run.boxes, seq.boxes, name=seq.name, attributes=seq.attributes))
         bar.set_postfix(seq=seq.name, auc=f"{metrics[-1].auc:.3f}", fps=f"{run.fps:.0f}")
+    det = None
+    if detection is not None:
+        det = detection_metrics([(r.boxes, r.scores, s.boxes) for r, s in zip(runs, sequences)], detection)
+    vot_result = None
+    if vot is not None:
+        vot_runs = []
+        bar = tqdm(sequences, desc=f"{desc} (vot)", unit="seq", disable=not progress)
+        for seq in bar:
+            vot_runs.append(run_vot_sequence(make_tracker(), seq, vot))
+            bar.set_postfix(seq=seq.name, failures=int(vot_runs[-1].failure_frames.size))
+        vot_result = score_vot(vot_runs, vot)
     return BenchmarkResult(sequences=metrics, runs=runs, aggregate=aggregate(metrics),
-                           fps=float(np.mean([r.fps for r in runs])))
+                           fps=float(np.mean([r.fps for r in runs])), attributes=aggregate_by_attribute(metrics),
+                           detection=det, vot=vot_result)
 
 
 def evaluate_trackers(trackers: Mapping[str, Callable[[], Tracker]], sequences: Iterable[Sequence],
-                      progress: bool = True) -> dict[str, BenchmarkResult]:
+                      progress: bool = True, vot: VotSettings | None = None,
+                      detection: DetectionSettings | None = DetectionSettings(),
+                      info: Mapping[str, dict] | None = None) -> dict[str, BenchmarkResult]:
     """Evaluate several named trackers on the same sequences.
 
     Args:
         trackers: Name → factory of fresh trackers (e.g. ``functools.partial(load_tracker, dir)``).
         sequences: The benchmark (materialised once and shared by every tracker).
         progress: Show tqdm bars.
+        vot: Also run the VOT supervised protocol with these settings.
+        detection: Thresholds of the detection view (``None``: skip it).
+        info: Optional name → description stored in each result's ``info``.
 
     Returns:
         Name → :class:`BenchmarkResult`, in the order of ``trackers``.
@@ -143,5 +180,8 @@ def evaluate_trackers(trackers: Mapping[str, Callable[[], Tracker]], sequences: 
     if not trackers:
         raise ValueError("evaluate_trackers: no trackers")
     sequences = list(sequences)
-    return {name: run_benchmark(make, sequences, progress=progress, desc=name)
-            for name, make in trackers.items()}
+    results = {}
+    for name, make in trackers.items():
+        results[name] = run_benchmark(make, sequences, progress=progress, desc=name, vot=vot, detection=detection)
+        results[name].info = dict((info or {}).get(name, {}))
+    return results

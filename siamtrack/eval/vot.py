@@ -1,0 +1,561 @@
+"""VOT supervised (reset-based) protocol: accuracy, robustness and EAO, numpy only.
+
+Protocol (VOT2013–2019 short-term "baseline" experiment, as the VOT toolkit
+and pysot run it), for one sequence:
+
+1. initialise the tracker on frame 0 with the ground truth;
+2. on every later frame compare the prediction with the ground truth: an
+   overlap ``<= 0`` (``failure_overlap``) is a **failure**; the tracker is
+   re-initialised with the ground truth ``skip = 5`` frames later (frames
+   ``f + 1 … f + skip − 1`` are not tracked). If the ground truth of the
+   re-initialisation frame is absent, the next frame with a target is used.
+3. **accuracy** = mean overlap over tracked frames, leaving out the
+   ``burnin = 10`` frames that start at every (re)initialisation -- the
+   initialisation frame itself and the 9 after it, as ``range(i, i + burnin)``
+   in the VOT toolkit -- and the failure frames (their output is the failure
+   code, not a box);
+4. **robustness** = number of failures; ``failures_per_100`` normalises it by
+   the sequence length.
+
+Absent targets (ground truth NaN or empty, see
+:func:`siamtrack.eval.metrics.target_present`): such a frame is tracked but can
+neither fail nor enter accuracy or EAO averages (its overlap is NaN).
+
+Region overlap (``overlap``):
+
+* ``"continuous"`` (default, the number siamtrack reports everywhere): IoU of
+  the ``(x, y, w, h)`` rectangles in continuous coordinates, no ``+1``
+  (:func:`siamtrack.geometry.iou_xywh`), no clipping to the frame;
+* ``"pixel_inclusive"``: what the VOT C region code (trax ``region.c``) does
+  for rectangles -- the box becomes the pixel columns ``round(x) …
+  round(x + w − 1)`` and rows ``round(y) … round(y + h − 1)`` *inclusive*
+  (C ``round``: halves away from zero), clipped to the frame
+  ``[0, W − 1] × [0, H − 1]``, and overlap is counted in whole pixels. Integer
+  boxes inside the frame get the same value both ways; sub-pixel boxes and
+  boxes leaving the frame differ (e.g. ``(0, 0, 10, 10)`` vs
+  ``(0.4, 0, 10, 10)``: continuous 0.923, pixel-inclusive 1.0).
+
+**EAO** (expected average overlap, Kristan et al., VOT2015; as pysot's
+``EAOBenchmark``): every run is cut into fragments at its (re)initialisation
+points; fragment ``k`` holds overlaps ``o_0 … o_{n−1}`` from its
+initialisation frame (``o_0``, ignored) to its failure frame (overlap 0) or the
+end of the sequence. For a length ``L >= 2`` the fragment's average overlap is
+``mean(o_1 … o_{L−1})``, where a fragment that ended in a failure is padded
+with zeros beyond its end and one that reached the end of its sequence
+contributes only while ``L <= n``. ``Φ(L)`` is the mean of those values over
+all fragments of all sequences (each fragment weighs the same; absent-target
+frames are left out of a fragment's mean), ``Φ(1) = 1``, and EAO is the mean of
+``Φ(L)`` over ``L ∈ [low, high]`` (lengths where no fragment contributes are
+skipped). VOT2016 used ``[108, 371]``, VOT2017/18 ``[100, 356]``;
+:func:`auto_eao_range` picks a range from the benchmark's sequence lengths the
+way the VOT toolkit does (half the probability mass of a kernel density
+estimate, around its mode), which is what short synthetic clips need.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Iterable, Literal, Sequence as Seq
+
+import numpy as np
+
+from siamtrack.data.sequence import Sequence
+from siamtrack.eval.metrics import target_present
+from siamtrack.geometry import iou_xywh
+
+__all__ = [
+    "SKIPPED", "INITIALISED", "FAILED", "TRACKED",
+    "VOT2016_EAO_RANGE", "VOT2017_EAO_RANGE",
+    "VotSettings", "VotRun", "VotSequenceMetrics", "VotAggregate",
+    "overlap_pixel_inclusive", "region_overlap", "run_vot_sequence", "vot_sequence_metrics",
+    "fragments", "expected_overlap_curve", "expected_average_overlap", "auto_eao_range",
+    "aggregate_vot", "accuracy_mask", "VotBenchmark", "score_vot",
+]
+
+#: Per-frame states of a supervised run. 0–2 are the codes of VOT trajectory files.
+SKIPPED, INITIALISED, FAILED, TRACKED = 0, 1, 2, 3
+
+VOT2016_EAO_RANGE = (108, 371)
+VOT2017_EAO_RANGE = (100, 356)
+
+
+@dataclass(frozen=True)
+class VotSettings:
+    """Parameters of the supervised protocol.
+
+    Attributes:
+        skip: Re-initialise this many frames after a failure (VOT: 5).
+        burnin: Frames left out of accuracy from each (re)initialisation on,
+            the initialisation frame included (VOT: 10).
+        overlap: ``"continuous"`` or ``"pixel_inclusive"`` (module docstring).
+        eao_range: ``(low, high)`` sequence lengths, inclusive, or ``None`` for
+            :func:`auto_eao_range` over the benchmark's lengths.
+        failure_overlap: A frame fails when its overlap is ``<=`` this (VOT: 0).
+    """
+
+    skip: int = 5
+    burnin: int = 10
+    overlap: Literal["continuous", "pixel_inclusive"] = "continuous"
+    eao_range: tuple[int, int] | None = None
+    failure_overlap: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.skip < 1:
+            raise ValueError(f"skip must be >= 1, got {self.skip}")
+        if self.burnin < 0:
+            raise ValueError(f"burnin must be >= 0, got {self.burnin}")
+        if self.overlap not in ("continuous", "pixel_inclusive"):
+            raise ValueError(f"overlap must be 'continuous' or 'pixel_inclusive', got {self.overlap!r}")
+        if self.eao_range is not None:
+            low, high = self.eao_range
+            if not 1 <= low <= high:
+                raise ValueError(f"eao_range must be (low, high) with 1 <= low <= high, got {self.eao_range}")
+            object.__setattr__(self, "eao_range", (int(low), int(high)))
+
+
+def _c_round(v: np.ndarray) -> np.ndarray:
+    # C's round() sends halves away from zero; numpy's np.round sends them to even.
+    return np.sign(v) * np.floor(np.abs(v) + 0.5)
+
+
+def overlap_pixel_inclusive(a: np.ndarray, b: np.ndarray, bounds: tuple[int, int] | None = None) -> np.ndarray:
+    """Rectangle overlap as the VOT C code counts it (inclusive pixel spans).
+
+    Args:
+        a: ``[..., 4]`` ``(x, y, w, h)`` boxes.
+        b: ``[..., 4]`` boxes (broadcast against ``a``).
+        bounds: ``(width, height)`` of the frame: spans are clipped to
+            ``[0, width − 1] × [0, height − 1]``; ``None`` clips nothing.
+
+    Returns:
+        ``[...]`` overlap in ``[0, 1]``; 0 where the union is empty.
+    """
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+
+    def spans(box: np.ndarray) -> tuple[np.ndarray, ...]:
+        x0, y0 = _c_round(box[..., 0]), _c_round(box[..., 1])
+        x1, y1 = _c_round(box[..., 0] + box[..., 2] - 1), _c_round(box[..., 1] + box[..., 3] - 1)
+        if bounds is not None:
+            x0, x1 = np.clip(x0, 0, bounds[0] - 1), np.clip(x1, 0, bounds[0] - 1)
+            y0, y1 = np.clip(y0, 0, bounds[1] - 1), np.clip(y1, 0, bounds[1] - 1)
+        return x0, y0, x1, y1
+
+    ax0, ay0, ax1, ay1 = spans(a)
+    bx0, by0, bx1, by1 = spans(b)
+    area_a = np.clip(ax1 - ax0 + 1, 0, None) * np.clip(ay1 - ay0 + 1, 0, None)
+    area_b = np.clip(bx1 - bx0 + 1, 0, None) * np.clip(by1 - by0 + 1, 0, None)
+    inter = (np.clip(np.minimum(ax1, bx1) - np.maximum(ax0, bx0) + 1, 0, None)
+             * np.clip(np.minimum(ay1, by1) - np.maximum(ay0, by0) + 1, 0, None))
+    union = area_a + area_b - inter
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
+
+
+def region_overlap(pred: np.ndarray, gt: np.ndarray, mode: str = "continuous",
+                   bounds: tuple[int, int] | None = None) -> np.ndarray:
+    """Overlap of boxes under the chosen convention.
+
+    Args:
+        pred: ``[..., 4]`` predicted boxes.
+        gt: ``[..., 4]`` ground-truth boxes.
+        mode: ``"continuous"`` (IoU, bounds ignored) or ``"pixel_inclusive"``.
+        bounds: ``(width, height)`` of the frame, for ``pixel_inclusive``.
+
+    Returns:
+        ``[...]`` overlaps.
+    """
+    if mode == "continuous":
+        return np.clip(iou_xywh(pred, gt), 0.0, 1.0)  # rounding can exceed 1 by an ulp
+    if mode == "pixel_inclusive":
+        return overlap_pixel_inclusive(pred, gt, bounds)
+    raise ValueError(f"unknown overlap mode {mode!r}")
+
+
+@dataclass
+class VotRun:
+    """One supervised run of one tracker on one sequence.
+
+    Attributes:
+        name: Sequence name.
+        states: ``[T]`` int8 per-frame state (:data:`SKIPPED`, :data:`INITIALISED`,
+            :data:`FAILED`, :data:`TRACKED`).
+        overlaps: ``[T]`` overlap with the ground truth on tracked frames, 0 on
+            failure frames, NaN on initialisation / skipped / absent-target frames.
+        boxes: ``[T, 4]`` the tracker's boxes (the ground truth on
+            initialisation frames, NaN on skipped frames).
+        attributes: Sequence tags, for per-attribute breakdowns.
+        seconds: Time spent in ``init`` / ``update``.
+    """
+
+    name: str
+    states: np.ndarray
+    overlaps: np.ndarray
+    boxes: np.ndarray | None = None
+    attributes: tuple[str, ...] = ()
+    seconds: float = 0.0
+
+    def __post_init__(self) -> None:
+        self.states = np.asarray(self.states, dtype=np.int8).reshape(-1)
+        self.overlaps = np.asarray(self.overlaps, dtype=np.float64).reshape(-1)
+        if self.states.shape != self.overlaps.shape or len(self.states) == 0:
+            raise ValueError(f"run {self.name!r}: states and overlaps must be [T] with T >= 1, "
+                             f"got {self.states.shape} and {self.overlaps.shape}")
+        if self.states[0] != INITIALISED:
+            raise ValueError(f"run {self.name!r}: frame 0 must be an initialisation")
+
+    @property
+    def init_frames(self) -> np.ndarray:
+        """``[K]`` indices of the (re)initialisation frames."""
+        return np.flatnonzero(self.states == INITIALISED)
+
+    @property
+    def failure_frames(self) -> np.ndarray:
+        """``[F]`` indices of the failure frames."""
+        return np.flatnonzero(self.states == FAILED)
+
+
+def _next_present(present: np.ndarray, start: int) -> int | None:
+    idx = np.flatnonzero(present[start:])
+    return int(start + idx[0]) if idx.size else None
+
+
+def run_vot_sequence(tracker, seq: Sequence, settings: VotSettings = VotSettings()) -> VotRun:
+    """Run the supervised protocol (module docstring) on one sequence.
+
+    The same tracker object is re-initialised after each failure (``init`` is
+    called again), as the VOT toolkit and pysot do.
+
+    Args:
+        tracker: A fresh tracker (``init(frame, box)``, ``update(frame) -> (box, score)``).
+        seq: The sequence; frame 0 must hold the target.
+        settings: Protocol parameters.
+
+    Returns:
+        The :class:`VotRun`.
+    """
+    gt = seq.boxes
+    num = len(seq)
+    present = target_present(gt)
+    if not present[0]:
+        raise ValueError(f"sequence {seq.name!r}: ground truth of frame 0 must be a box with positive size")
+    states = np.full(num, SKIPPED, dtype=np.int8)
+    overlaps = np.full(num, np.nan)
+    boxes = np.full((num, 4), np.nan)
+    seconds = 0.0
+    start: int | None = 0
+    while start is not None:
+        frame = seq.frame(start)
+        t0 = time.perf_counter()
+        tracker.init(frame, gt[start].copy())
+        seconds += time.perf_counter() - t0
+        states[start], boxes[start] = INITIALISED, gt[start]
+        failed_at = None
+        for t in range(start + 1, num):
+            frame = seq.frame(t)
+            t0 = time.perf_counter()
+            box, _score = tracker.update(frame)
+            seconds += time.perf_counter() - t0
+            box = np.asarray(box, dtype=np.float64).reshape(-1)
+            if box.shape != (4,) or not np.isfinite(box).all():
+                raise ValueError(f"sequence {seq.name!r} frame {t}: tracker returned {box.tolist()}")
+            boxes[t] = box
+            if present[t]:
+                bounds = (frame.shape[1], frame.shape[0])
+                ov = float(region_overlap(box, gt[t], settings.overlap, bounds))
+                if ov <= settings.failure_overlap:
+                    states[t], overlaps[t], failed_at = FAILED, 0.0, t
+                    break
+                overlaps[t] = ov
+            states[t] = TRACKED
+        if failed_at is None or failed_at + settings.skip >= num:
+            break
+        start = _next_present(present, failed_at + settings.skip)
+    return VotRun(name=seq.name, states=states, overlaps=overlaps, boxes=boxes,
+                  attributes=tuple(seq.attributes), seconds=seconds)
+
+
+@dataclass
+class VotSequenceMetrics:
+    """Accuracy and robustness of one run.
+
+    Attributes:
+        name: Sequence name.
+        accuracy: Mean overlap over the frames accuracy counts (NaN if none).
+        failures: Number of failures.
+        failures_per_100: ``100 · failures / num_frames``.
+        num_frames: Frames in the sequence.
+        num_accuracy_frames: Frames averaged into ``accuracy``.
+        attributes: Sequence tags.
+    """
+
+    name: str
+    accuracy: float
+    failures: int
+    failures_per_100: float
+    num_frames: int
+    num_accuracy_frames: int
+    attributes: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict:
+        """Plain-Python view."""
+        d = asdict(self)
+        d["attributes"] = list(self.attributes)
+        return d
+
+
+def accuracy_mask(run: VotRun, burnin: int = 10) -> np.ndarray:
+    """``[T]`` bool: frames that accuracy averages (tracked, past burn-in, target present)."""
+    mask = (run.states == TRACKED) & np.isfinite(run.overlaps)
+    for i in run.init_frames:
+        mask[i:i + burnin] = False
+    return mask
+
+
+def vot_sequence_metrics(run: VotRun, settings: VotSettings = VotSettings()) -> VotSequenceMetrics:
+    """Accuracy (burn-in excluded) and failures of one run.
+
+    Args:
+        run: A supervised run.
+        settings: Protocol parameters (``burnin`` is used).
+
+    Returns:
+        The :class:`VotSequenceMetrics`.
+    """
+    mask = accuracy_mask(run, settings.burnin)
+    failures = int(run.failure_frames.size)
+    return VotSequenceMetrics(
+        name=run.name,
+        accuracy=float(np.mean(run.overlaps[mask])) if mask.any() else float("nan"),
+        failures=failures,
+        failures_per_100=100.0 * failures / len(run.states),
+        num_frames=len(run.states),
+        num_accuracy_frames=int(mask.sum()),
+        attributes=tuple(run.attributes),
+    )
+
+
+def fragments(run: VotRun) -> list[tuple[np.ndarray, bool]]:
+    """Cut a run at its (re)initialisations.
+
+    Returns:
+        ``(overlaps, failed)`` per fragment: ``overlaps`` ``[n]`` from the
+        initialisation frame (NaN) to the failure frame (0) or the end of the
+        sequence; ``failed`` tells which.
+    """
+    out = []
+    for start in run.init_frames:
+        fails = run.failure_frames[run.failure_frames > start]
+        if fails.size:
+            out.append((run.overlaps[start:fails[0] + 1], True))
+        else:
+            out.append((run.overlaps[start:], False))
+    return out
+
+
+def expected_overlap_curve(runs: Iterable[VotRun], max_length: int | None = None) -> np.ndarray:
+    """``Φ(L)`` for ``L = 1 … max_length`` (module docstring).
+
+    Args:
+        runs: Supervised runs (any number of sequences); every fragment weighs the same.
+        max_length: Longest ``L``; default the longest run.
+
+    Returns:
+        ``[max_length]`` float64 with ``curve[L − 1] = Φ(L)``; ``Φ(1) = 1``; NaN
+        where no fragment contributes.
+    """
+    runs = list(runs)
+    if not runs:
+        raise ValueError("expected_overlap_curve: no runs")
+    max_length = max_length or max(len(r.states) for r in runs)
+    total = np.zeros(max_length)
+    count = np.zeros(max_length)
+    for run in runs:
+        for ov, failed in fragments(run):
+            n = len(ov)
+            tail = ov[1:]  # o_1 … o_{n-1}; the initialisation frame carries no overlap
+            if failed:     # zeros after the failure: the tracker "stays lost" until L
+                tail = np.concatenate([tail, np.zeros(max(0, max_length - n))])
+            tail = tail[:max_length - 1]
+            valid = np.isfinite(tail)
+            # running mean over o_1 … o_{L-1}, absent-target frames left out
+            sums = np.cumsum(np.where(valid, tail, 0.0))
+            cnts = np.cumsum(valid)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                means = sums / cnts
+            ok = cnts > 0
+            idx = np.arange(1, len(tail) + 1)  # tail index j - 1 ↔ L = j + 1 ↔ curve index j
+            total[idx[ok]] += means[ok]
+            count[idx[ok]] += 1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        curve = np.where(count > 0, total / np.where(count > 0, count, 1), np.nan)
+    curve[0] = 1.0
+    return curve
+
+
+def expected_average_overlap(curve: np.ndarray, eao_range: tuple[int, int]) -> float:
+    """Mean of ``Φ(L)`` over ``L ∈ [low, high]`` where it is defined.
+
+    Args:
+        curve: ``[M]`` from :func:`expected_overlap_curve` (``curve[L − 1] = Φ(L)``).
+        eao_range: ``(low, high)`` inclusive.
+
+    Returns:
+        EAO, or NaN if ``Φ`` is undefined on the whole range.
+    """
+    low, high = eao_range
+    part = np.asarray(curve, dtype=np.float64)[low - 1:high]
+    part = part[np.isfinite(part)]
+    return float(part.mean()) if part.size else float("nan")
+
+
+def auto_eao_range(lengths: Seq[int], mass: float = 0.5) -> tuple[int, int]:
+    """EAO length range from the sequence lengths, as the VOT toolkit picks it.
+
+    A Gaussian kernel density estimate of the lengths (Silverman's bandwidth,
+    at least 5 % of the median so equal lengths still give an interval) is
+    grown from its mode towards the denser side until it holds ``mass`` of the
+    probability; the result is clipped to ``[2, max(lengths)]`` because longer
+    ``L`` can only be reached by failed (zero-padded) fragments.
+
+    Args:
+        lengths: Sequence lengths in frames.
+        mass: Probability mass the interval must hold.
+
+    Returns:
+        ``(low, high)`` inclusive.
+    """
+    lengths = np.asarray(lengths, dtype=np.float64)
+    if lengths.size == 0 or lengths.max() < 2:
+        raise ValueError("auto_eao_range: need sequences of at least 2 frames")
+    std = float(lengths.std(ddof=1)) if lengths.size > 1 else 0.0
+    bandwidth = max(1.06 * std * lengths.size ** -0.2, 0.05 * float(np.median(lengths)), 1.0)
+    grid = np.arange(1, int(lengths.max() + 4 * bandwidth) + 1, dtype=np.float64)
+    pdf = np.exp(-0.5 * ((grid[:, None] - lengths[None, :]) / bandwidth) ** 2).sum(axis=1)
+    pdf /= pdf.sum()
+    lo = hi = int(np.argmax(pdf))
+    acc = pdf[lo]
+    while acc < mass and (lo > 0 or hi < len(grid) - 1):
+        left = pdf[lo - 1] if lo > 0 else -1.0
+        right = pdf[hi + 1] if hi < len(grid) - 1 else -1.0
+        if right >= left:
+            hi += 1
+            acc += pdf[hi]
+        else:
+            lo -= 1
+            acc += pdf[lo]
+    top = int(lengths.max())
+    low, high = int(grid[lo]), int(grid[hi])
+    high = min(high, top)
+    low = max(2, min(low, high))
+    return low, max(low, high)
+
+
+@dataclass
+class VotAggregate:
+    """Supervised-protocol figures of one tracker over a benchmark.
+
+    Attributes:
+        accuracy: Mean of the per-sequence accuracies (sequences without any
+            accuracy frame left out), so each sequence weighs the same, like
+            the one-pass averages.
+        failures: Total failures over all sequences.
+        failures_per_100: ``100 · failures / frames`` over all sequences.
+        eao: Expected average overlap over ``eao_range``.
+        eao_range: ``(low, high)`` used.
+        eao_curve: ``[M]`` ``Φ(L)`` for ``L = 1 … M``.
+        num_sequences: Sequences.
+        num_frames: Frames over all sequences.
+        overlap: The overlap convention used.
+    """
+
+    accuracy: float
+    failures: int
+    failures_per_100: float
+    eao: float
+    eao_range: tuple[int, int]
+    eao_curve: np.ndarray
+    num_sequences: int
+    num_frames: int
+    overlap: str = "continuous"
+
+    def to_dict(self) -> dict:
+        """Plain-Python view (lists and floats), ready for JSON."""
+        d = asdict(self)
+        d["eao_curve"] = self.eao_curve.tolist()
+        d["eao_range"] = list(self.eao_range)
+        return d
+
+
+def aggregate_vot(runs: Iterable[VotRun], settings: VotSettings = VotSettings(),
+                  eao_range: tuple[int, int] | None = None) -> VotAggregate:
+    """Accuracy, failures and EAO of one tracker over a benchmark.
+
+    Args:
+        runs: One supervised run per sequence.
+        settings: Protocol parameters.
+        eao_range: Overrides ``settings.eao_range``; if both are ``None``,
+            :func:`auto_eao_range` over the runs' lengths.
+
+    Returns:
+        The :class:`VotAggregate`.
+    """
+    runs = list(runs)
+    if not runs:
+        raise ValueError("aggregate_vot: no runs")
+    per_seq = [vot_sequence_metrics(r, settings) for r in runs]
+    rng = eao_range or settings.eao_range or auto_eao_range([len(r.states) for r in runs])
+    curve = expected_overlap_curve(runs, max_length=max(rng[1], max(len(r.states) for r in runs)))
+    accs = [m.accuracy for m in per_seq if math.isfinite(m.accuracy)]
+    failures = sum(m.failures for m in per_seq)
+    frames = sum(m.num_frames for m in per_seq)
+    return VotAggregate(
+        accuracy=float(np.mean(accs)) if accs else float("nan"),
+        failures=failures,
+        failures_per_100=100.0 * failures / frames,
+        eao=expected_average_overlap(curve, rng),
+        eao_range=(int(rng[0]), int(rng[1])),
+        eao_curve=curve,
+        num_sequences=len(runs),
+        num_frames=frames,
+        overlap=settings.overlap,
+    )
+
+
+@dataclass
+class VotBenchmark:
+    """Supervised runs of one tracker over a benchmark, scored.
+
+    Attributes:
+        runs: One run per sequence.
+        sequences: Per-sequence accuracy / failures.
+        aggregate: Benchmark figures (``"all"`` of ``attributes`` too).
+        attributes: ``{"all": ..., tag: ...}`` aggregates over tagged sequences.
+        settings: The protocol parameters used.
+    """
+
+    runs: list[VotRun]
+    sequences: list[VotSequenceMetrics]
+    aggregate: VotAggregate
+    attributes: dict[str, VotAggregate] = field(default_factory=dict)
+    settings: VotSettings = field(default_factory=VotSettings)
+
+
+def score_vot(runs: Iterable[VotRun], settings: VotSettings = VotSettings()) -> VotBenchmark:
+    """Score supervised runs: per sequence, overall and per attribute.
+
+    The EAO range is fixed once from all runs (``settings.eao_range`` or
+    :func:`auto_eao_range`) and reused for every attribute subset, so
+    per-attribute EAOs are comparable with the overall one.
+    """
+    runs = list(runs)
+    rng = settings.eao_range or auto_eao_range([len(r.states) for r in runs])
+    overall = aggregate_vot(runs, settings, rng)
+    attrs = {"all": overall}
+    for tag in sorted({t for r in runs for t in r.attributes}):
+        attrs[tag] = aggregate_vot([r for r in runs if tag in r.attributes], settings, rng)
+    return VotBenchmark(runs=runs, sequences=[vot_sequence_metrics(r, settings) for r in runs],
+                        aggregate=overall, attributes=attrs, settings=settings)
+
