@@ -82,3 +82,10 @@ def test_slurm_launcher_config_composes():
                       return_hydra_config=True)
     assert cfg.hydra.launcher._target_.endswith("SlurmLauncher")
     assert cfg.hydra.launcher.partition == "gpu" and cfg.hydra.launcher.gpus_per_node == 1
+
+
+def test_alto_two_network_task_trains_under_ddp(tmp_path, subprocess_env):
+    proc = torchrun(tmp_path, "model=alto", f"hydra.run.dir={tmp_path}/alto", env=subprocess_env)
+    assert "DDP replicas agree: max |w - w_rank0| = 0 over 2 ranks" in proc.stdout + proc.stderr
+    ckpt = load_checkpoint(tmp_path / "alto/checkpoints/step_00000003.pt")
+    assert set(ckpt["modules"]) == {"generator", "discriminator"} and set(ckpt["optimizers"]) == set(ckpt["modules"])

@@ -1,19 +1,34 @@
-"""The synthetic pair generator: determinism, worker independence, crop geometry."""
+"""The synthetic pair generators: determinism, worker/rank independence, effects, negatives, geometry."""
+
+import hashlib
 
 import numpy as np
 import pytest
 import torch
 from torch.utils.data import DataLoader
 
-from siamtrack.data.sequences import ATTRIBUTES, render_sequence, synthetic_benchmark
+from siamtrack.data.augment import Effect
+from siamtrack.data.sequences import ATTRIBUTES, ATTRIBUTES_V2, render_sequence, synthetic_benchmark
 from siamtrack.data.synthetic import PairConfig, SyntheticPairs, render_pair
+from siamtrack.data.synthetic_v1 import PairConfigV1, SyntheticPairsV1, render_pair_v1
+from siamtrack.engine.sampler import StepBatchSampler
+from siamtrack.targets.score_maps import score_map_labels
 
 SMALL = dict(frame_size=(160, 160), target_size=(16.0, 40.0), clutter=(1, 3))
+OFF = Effect(0.0, 0.0)
+ALL_OFF = dict(motion=OFF, camera=OFF, scale=OFF, aspect=OFF, rotation=OFF, deformation=OFF, occlusion=OFF,
+               distractors=OFF, illumination=OFF, blur=OFF, noise=OFF, jpeg=OFF, grayscale_prob=0.0,
+               negative_prob=0.0)
+
+
+def digest(t: torch.Tensor) -> str:
+    return hashlib.sha1(t.numpy().tobytes()).hexdigest()
 
 
 def test_item_is_a_pure_function_of_seed_and_index():
     ds = SyntheticPairs(seed=3, length=10, **SMALL)
     a, b = ds[4], SyntheticPairs(seed=3, length=10, **SMALL)[4]
+    assert set(a) == {"exemplar", "search", "box", "negative"}
     for k in a:
         assert torch.equal(a[k], b[k])
     assert not torch.equal(ds[4]["search"], ds[5]["search"])
@@ -21,28 +36,92 @@ def test_item_is_a_pure_function_of_seed_and_index():
 
 
 def test_shapes_ranges_and_box_near_the_centre():
-    cfg = PairConfig(search_size=239, shift=4.0, **SMALL)
+    cfg = PairConfig(search_size=239, shift=4.0, negative_prob=0.0, **SMALL)
     for i in range(6):
         pair = render_pair(0, i, cfg)
         assert pair["exemplar"].shape == (127, 127, 3) and pair["exemplar"].dtype == np.uint8
-        assert pair["search"].shape == (239, 239, 3)
+        assert pair["search"].shape == (239, 239, 3) and not pair["negative"]
         x, y, w, h = pair["box"]
         assert w > 0 and h > 0
         # the crop is centred on the target up to the ±4 px shift
         assert abs(x + w / 2 - 239 / 2) <= 4 + 1e-6 and abs(y + h / 2 - 239 / 2) <= 4 + 1e-6
 
 
-def test_dataloader_workers_give_the_same_batches_as_the_main_process():
+def test_large_shift_puts_targets_off_centre_for_rpn_style_training():
+    cfg = PairConfig(shift=64.0, negative_prob=0.0, **SMALL)
+    offsets = np.array([np.abs(render_pair(1, i, cfg)["box"][:2] + render_pair(1, i, cfg)["box"][2:] / 2 - 127.5)
+                        for i in range(8)])
+    assert offsets.max() > 20 and offsets.max() <= 64 + 1e-6
+
+
+def test_negative_pairs_lie_outside_the_crop_and_give_all_negative_labels():
+    ds = SyntheticPairs(seed=2, length=6, negative_prob=1.0, **SMALL)
+    items = [ds[i] for i in range(6)]
+    assert all(bool(it["negative"]) for it in items)
+    boxes = torch.stack([it["box"] for it in items])
+    assert torch.all(boxes[:, 0] + boxes[:, 2] < 0) and torch.all(boxes[:, 1] + boxes[:, 3] < 0)
+    # any task that labels from the box alone sees no positive cell
+    assert score_map_labels(boxes, 17, 255, 8, 16.0).sum() == 0
+    pos = SyntheticPairs(seed=2, length=6, negative_prob=0.0, **SMALL)
+    assert not any(bool(pos[i]["negative"]) for i in range(3))
+
+
+def test_every_effect_changes_the_pair_and_off_means_off():
+    base = SyntheticPairs(seed=5, length=4, **SMALL, **ALL_OFF)
+    plain = base[1]
+    for name in ("illumination", "blur", "noise", "jpeg", "scale", "rotation", "deformation", "occlusion"):
+        on = SyntheticPairs(seed=5, length=4, **SMALL, **{**ALL_OFF, name: Effect(1.0, 1.0 if name != "noise" else 8)})
+        assert not torch.equal(on[1]["search"], plain["search"]), name
+    grey = SyntheticPairs(seed=5, length=4, **SMALL, **{**ALL_OFF, "grayscale_prob": 1.0})[1]["search"]
+    assert torch.equal(grey[0], grey[1]) and torch.equal(grey[1], grey[2])
+
+
+def test_dataloader_workers_give_the_same_batches_as_the_main_process_and_never_repeat_pairs():
     ds = SyntheticPairs(seed=1, length=8, **SMALL)
     serial = list(DataLoader(ds, batch_size=4, num_workers=0))
     parallel = list(DataLoader(ds, batch_size=4, num_workers=2, multiprocessing_context="spawn"))
     for s, p in zip(serial, parallel):
-        assert torch.equal(s["search"], p["search"]) and torch.equal(s["box"], p["box"])
+        for k in s:
+            assert torch.equal(s[k], p[k]), k
+    hashes = [digest(x) for b in parallel for x in b["search"]]
+    assert len(set(hashes)) == len(hashes), "two workers rendered the same pair"
 
 
-def test_unknown_option_is_rejected_with_the_valid_names():
+def test_ddp_ranks_draw_different_pairs():
+    ds = SyntheticPairs(seed=1, length=64, **SMALL)
+    ranks = [list(StepBatchSampler(len(ds), 4, seed=0, start_step=0, max_steps=2, rank=r, world_size=2))
+             for r in range(2)]
+    idx = [sorted(i for b in r for i in b) for r in ranks]
+    assert not set(idx[0]) & set(idx[1])
+    images = {r: {digest(ds[i]["search"]) for i in idx[r]} for r in range(2)}
+    assert not images[0] & images[1]
+
+
+def test_unknown_options_are_rejected_with_the_valid_names():
     with pytest.raises(TypeError, match="shfit"):
         SyntheticPairs(shfit=3)
+    with pytest.raises(TypeError, match="prb"):
+        SyntheticPairs(blur={"prb": 0.5})
+    with pytest.raises(TypeError, match="shfit"):
+        SyntheticPairsV1(shfit=3)
+    with pytest.raises(ValueError, match="probability"):
+        SyntheticPairs(noise={"prob": 1.5, "strength": 1.0})
+
+
+def test_hydra_style_options_map_onto_the_config():
+    from omegaconf import OmegaConf
+
+    node = OmegaConf.create({"frame_size": [160, 160], "blur": {"prob": 0.5, "strength": 2.0}})
+    ds = SyntheticPairs(length=2, **node)
+    assert ds.config.frame_size == (160, 160) and ds.config.blur == Effect(0.5, 2.0)
+
+
+def test_first_generator_is_still_available_bit_for_bit():
+    ds = SyntheticPairsV1(seed=3, length=4, **SMALL)
+    pair = render_pair_v1(3, 2, PairConfigV1(**SMALL))
+    item = ds[2]
+    assert torch.equal(item["search"], torch.from_numpy(pair["search"].transpose(2, 0, 1).copy()).float())
+    assert not bool(item["negative"])
 
 
 def test_sequences_are_deterministic_and_tagged():
@@ -55,9 +134,49 @@ def test_sequences_are_deterministic_and_tagged():
     assert np.all(bench[0].boxes[:, 2:] > 0)
 
 
+def test_benchmark_version_2_uses_the_full_renderer():
+    a = render_sequence(0, 1, length=6, frame_size=(96, 128), version=2)
+    b = render_sequence(0, 1, length=6, frame_size=(96, 128), version=2)
+    assert all(np.array_equal(x, y) for x, y in zip(a.frames, b.frames))
+    assert set(a.attributes) <= set(ATTRIBUTES_V2)
+    v1 = render_sequence(0, 1, length=6, frame_size=(96, 128))
+    assert not np.array_equal(a.frames[0], v1.frames[0])
+    with pytest.raises(ValueError, match="version"):
+        render_sequence(0, 1, length=2, version=3)
+
+
 def test_sequence_motion_is_smooth():
     seq = render_sequence(1, 0, length=30)
     centres = seq.boxes[:, :2] + seq.boxes[:, 2:] / 2
     step = np.linalg.norm(np.diff(centres, axis=0), axis=1)
     size = np.sqrt(seq.boxes[:, 2] * seq.boxes[:, 3]).mean()
     assert step.max() < 0.9 * size  # no teleporting, even with fast motion
+
+
+def test_preview_grid_draws_every_pair():
+    from siamtrack.cli.data import preview_grid
+
+    grid = preview_grid(SyntheticPairs(seed=0, length=4, search_size=127, **SMALL), rows=2, cols=2)
+    assert grid.dtype == np.uint8 and grid.shape[0] == 2 * 127 + 4 and grid.shape[1] > 4 * 127
+
+
+def test_config_file_matches_the_generator_defaults():
+    from hydra.utils import instantiate
+    from omegaconf import OmegaConf
+
+    from conftest import compose_train
+
+    cfg = compose_train()
+    OmegaConf.set_struct(cfg, False)
+    for key in ("frame_size", "target_size", "clutter"):  # what experiment=tiny shrinks
+        del cfg.data.train[key]
+    assert instantiate(cfg.data.train).config == PairConfig()
+
+
+def test_eval_side_modules_do_not_import_torch(subprocess_env):
+    import subprocess
+    import sys
+
+    code = ("import sys; import siamtrack.data, siamtrack.data.sequences, siamtrack.data.readers, "
+            "siamtrack.data.augment, siamtrack.data.scene; assert 'torch' not in sys.modules, 'torch imported'")
+    subprocess.run([sys.executable, "-c", code], check=True, env=subprocess_env)

@@ -1,9 +1,18 @@
-"""Synthetic evaluation clips: the pair renderer with smooth motion over time.
+"""Synthetic evaluation clips: the pair renderers with smooth motion over time.
 
 Numpy + cv2 only, so ``siamtrack.eval`` can build the synthetic benchmark
 without torch. Clip ``i`` of a seed is a pure function of ``(seed, i)``; its
 random stream is distinct from the training pairs' (an extra stream tag), so
 a benchmark never replays training images.
+
+Two versions, both kept reproducible:
+
+* ``version=1`` (default; the spine's benchmark): the first renderer
+  (:mod:`siamtrack.data.render`), attributes :data:`ATTRIBUTES`.
+* ``version=2``: the full renderer (:mod:`siamtrack.data.scene`: texture bank,
+  look-alike distractors of the target's texture family) and three more
+  attributes, :data:`ATTRIBUTES_V2`: motion blur that follows the target's
+  speed, sensor noise, and a smoothly varying non-rigid deformation.
 """
 
 from __future__ import annotations
@@ -12,11 +21,13 @@ import math
 
 import numpy as np
 
-from siamtrack.data import render
+from siamtrack.data import render, scene
 from siamtrack.data.sequence import Sequence
 
 ATTRIBUTES = ("scale_variation", "aspect_change", "occlusion", "illumination", "fast_motion", "rotation",
               "clutter", "distractors")
+ATTRIBUTES_V2 = ATTRIBUTES + ("motion_blur", "noise", "deformation")
+VERSIONS = (1, 2)
 _STREAM = 0x5E0  # keeps clip streams apart from pair streams with the same seed
 
 
@@ -43,8 +54,8 @@ class _Mover:
 
 
 def render_sequence(seed: int, index: int, length: int = 100, frame_size: tuple[int, int] = (288, 384),
-                    attribute_prob: float = 0.35) -> Sequence:
-    """Render clip ``index`` of stream ``seed``.
+                    attribute_prob: float = 0.35, version: int = 1) -> Sequence:
+    """Render clip ``index`` of stream ``seed`` with renderer ``version`` (see the module doc).
 
     Each attribute of :data:`ATTRIBUTES` is switched on with probability
     ``attribute_prob`` and changes how the clip is made (strong scale drift,
@@ -55,15 +66,30 @@ def render_sequence(seed: int, index: int, length: int = 100, frame_size: tuple[
         A :class:`Sequence` with in-memory BGR frames and tight ground-truth
         boxes (the whole target's extent, also while occluded).
     """
-    rng = np.random.default_rng([seed, index, _STREAM])
-    attrs = tuple(a for a in ATTRIBUTES if rng.random() < attribute_prob)
+    if version not in VERSIONS:
+        raise ValueError(f"unknown synthetic benchmark version {version!r}; expected one of {VERSIONS}")
+    v2 = version == 2
+    # Version 1 keeps the spine's stream exactly; version 2 has its own tag.
+    rng = np.random.default_rng([seed, index, _STREAM] + ([2] if v2 else []))
+    attrs = tuple(a for a in (ATTRIBUTES_V2 if v2 else ATTRIBUTES) if rng.random() < attribute_prob)
     fh, fw = frame_size
     margin = 64
-    scene = render.background(rng, fh + 2 * margin, fw + 2 * margin,
-                              int(rng.integers(14, 30) if "clutter" in attrs else rng.integers(3, 10)))
+    n_clutter = int(rng.integers(14, 30) if "clutter" in attrs else rng.integers(3, 10))
+    background = scene.background if v2 else render.background
+    world = background(rng, fh + 2 * margin, fw + 2 * margin, n_clutter)
     size = math.exp(rng.uniform(math.log(24), math.log(64)))
     aspect = math.exp(rng.uniform(math.log(0.5), math.log(2.0)))
-    target = render.random_sprite(rng, size * math.sqrt(aspect), size / math.sqrt(aspect))
+    if v2:
+        tex = scene.random_texture(rng)
+        target = scene.make_sprite(rng, size * math.sqrt(aspect), size / math.sqrt(aspect), tex)
+
+        def sprite(w: float, h: float, related: bool = False) -> render.Sprite:
+            return scene.make_sprite(rng, w, h, scene.related_texture(rng, tex) if related else None)
+    else:
+        target = render.random_sprite(rng, size * math.sqrt(aspect), size / math.sqrt(aspect))
+
+        def sprite(w: float, h: float, related: bool = False) -> render.Sprite:
+            return render.random_sprite(rng, w, h, target.texture_kind if related else None)
     lo, hi = np.array([0.15 * fw, 0.15 * fh]), np.array([0.85 * fw, 0.85 * fh])
     mover = _Mover(rng, lo, hi, size * (0.25 if "fast_motion" in attrs else 0.05))
     camera = _Mover(rng, np.zeros(2), np.full(2, 2.0 * margin), 0.6)
@@ -77,27 +103,30 @@ def render_sequence(seed: int, index: int, length: int = 100, frame_size: tuple[
     others = []  # (sprite, mover, angle) for distractors and the occluder
     if "distractors" in attrs:
         for _ in range(int(rng.integers(1, 4))):
-            d = render.random_sprite(rng, size * math.sqrt(aspect) * rng.uniform(0.8, 1.2),
-                                     size / math.sqrt(aspect) * rng.uniform(0.8, 1.2), target.texture_kind)
+            d = sprite(size * math.sqrt(aspect) * rng.uniform(0.8, 1.2), size / math.sqrt(aspect) * rng.uniform(0.8, 1.2),
+                       related=True)
             others.append((d, _Mover(rng, lo, hi, size * 0.06), rng.uniform(0, 360), None))
     if "occlusion" in attrs:
         t0 = int(rng.integers(length // 5, max(length // 5 + 1, length - length // 4)))
-        occ = render.random_sprite(rng, size * rng.uniform(0.8, 1.6), size * rng.uniform(0.8, 1.6))
+        occ = sprite(size * rng.uniform(0.8, 1.6), size * rng.uniform(0.8, 1.6))
         others.append((occ, None, rng.uniform(0, 360), (t0, t0 + int(rng.integers(8, 20)))))
+    field = scene.displacement_field(rng, *target.size, 0.08) if "deformation" in attrs else None
+    noise_sigma = rng.uniform(4, 12) if "noise" in attrs else 0.0
 
     frames, boxes = [], []
     for t in range(length):
         wave = [math.sin(2 * math.pi * t / period + p) for p in phase]
         centre = mover.step() if t else mover.pos
         ox, oy = np.round(camera.step()).astype(int)
-        frame = scene[oy:oy + fh, ox:ox + fw].copy()
+        frame = world[oy:oy + fh, ox:ox + fw].copy()
         for sprite, m, angle, _window in others:
             if m is not None:  # distractors go under the target; they may cross it
                 render.paste(frame, sprite, render.sprite_matrix(sprite, tuple(m.step()), (1, 1), angle))
         s = math.exp(scale_amp * wave[0])
         a = math.exp(aspect_amp * wave[1])
-        m_target = render.sprite_matrix(target, tuple(centre), (s * math.sqrt(a), s / math.sqrt(a)), spin * t)
-        box = render.paste(frame, target, m_target)
+        shown = target if field is None else scene.apply_displacement(target, *field, wave[1] + wave[2])
+        m_target = render.sprite_matrix(shown, tuple(centre), (s * math.sqrt(a), s / math.sqrt(a)), spin * t)
+        box = render.paste(frame, shown, m_target)
         for sprite, m, angle, window in others:
             if window is not None and window[0] <= t < window[1]:  # the occluder slides over the target
                 frac = (t - window[0]) / max(window[1] - window[0] - 1, 1)
@@ -105,11 +134,18 @@ def render_sequence(seed: int, index: int, length: int = 100, frame_size: tuple[
                 render.paste(frame, sprite, render.sprite_matrix(sprite, tuple(pos), (1, 1), angle))
         if "illumination" in attrs:
             frame = render.photometric(frame, math.exp(0.5 * wave[2]), 0.0)
+        if "motion_blur" in attrs and t:  # blur along the target's motion, as long as the step
+            speed = float(np.linalg.norm(mover.vel))
+            if speed > 1.0:
+                frame = scene.motion_blur(frame, min(speed, 20.0), math.degrees(math.atan2(mover.vel[1], mover.vel[0])))
+        if noise_sigma:
+            frame = scene.sensor_noise(frame, rng, noise_sigma)
         frames.append(frame)
         boxes.append(box if box is not None else np.full(4, np.nan))
     return Sequence(name=f"synthetic_{seed}_{index:03d}", boxes=np.stack(boxes), attributes=attrs, frames=frames)
 
 
-def synthetic_benchmark(seed: int = 0, num_sequences: int = 20, length: int = 100) -> list[Sequence]:
-    """The synthetic one-pass benchmark: ``num_sequences`` clips of ``length`` frames."""
-    return [render_sequence(seed, i, length) for i in range(num_sequences)]
+def synthetic_benchmark(seed: int = 0, num_sequences: int = 20, length: int = 100,
+                        version: int = 1) -> list[Sequence]:
+    """The synthetic one-pass benchmark: ``num_sequences`` clips of ``length`` frames (renderer ``version``)."""
+    return [render_sequence(seed, i, length, version=version) for i in range(num_sequences)]

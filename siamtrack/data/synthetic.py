@@ -1,28 +1,51 @@
-"""Synthetic training pairs: a textured target rendered twice on a cluttered scene.
+"""Synthetic training pairs: the full procedural generator (``data=synthetic``).
+
+A textured target from :mod:`siamtrack.data.scene` is rendered into two
+frames of one cluttered scene. Between the exemplar frame and the search frame
+the target moves, changes scale, aspect and in-plane rotation, deforms
+non-rigidly and may be partly occluded, while the camera moves; look-alike
+distractors (the target's texture family) move around it. The crops then pass
+through the shared augmentation path (:func:`siamtrack.data.augment.crop_pair`:
+shift/stretch jitter, illumination, blur, sensor noise, JPEG, greyscale). A
+fraction of pairs are *negatives*: the target is absent from the search frame
+and the crop is centred on a distractor or on background.
 
 Item ``i`` of a dataset is a pure function of ``(seed, i)``: its random
-generator is seeded with the pair ``(seed, i)``, so results do not depend on
-DataLoader workers, their order or the number of processes, and two indices
-never share a random stream.
+generator is seeded with ``(seed, i)`` and the texture bank is a pure function
+of ``bank_seed``, so results do not depend on DataLoader workers, their order
+or the number of processes, and two indices never share a random stream.
+
+The spine's first generator lives on, unchanged, in
+:mod:`siamtrack.data.synthetic_v1` (``data=synthetic_v1``).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from siamtrack import geometry
-from siamtrack.data import render
+from siamtrack.data import scene
+from siamtrack.data.augment import Effect, crop_pair, log_uniform, normalise_options
+from siamtrack.data.render import paste, sprite_matrix
+
+_STREAM = 2  # the full generator's stream tag, distinct from the first generator's (seed, i)
+
+
+def _fx(prob: float, strength: float) -> Effect:
+    return field(default_factory=lambda: Effect(prob, strength))
 
 
 @dataclass(frozen=True)
 class PairConfig:
-    """How pairs are rendered and cropped (all sizes in pixels).
+    """How pairs are rendered, changed between frames, cropped and degraded (sizes in pixels).
+
+    Every :class:`~siamtrack.data.augment.Effect` has a ``prob`` (chance per
+    pair) and a ``strength`` whose unit is given below.
 
     Attributes:
         exemplar_size: Side of the exemplar crop.
@@ -32,15 +55,26 @@ class PairConfig:
         target_size: Range of the target's ``sqrt(w · h)`` (log-uniform).
         aspect_range: Range of the target's ``w / h`` (log-uniform).
         clutter: Range of the number of clutter objects in the background.
-        distractor_prob: Probability of adding objects with the target's texture family.
-        motion: Target translation between frames, in target sizes (std).
-        camera_motion: Background translation between frames in pixels (std).
-        scale_change: Std of the log scale change between frames.
-        aspect_change: Std of the log aspect change between frames.
-        rotation: In-plane rotation change between frames, degrees (std).
-        brightness: Std of the log gain and of the additive bias/255 in frame 2.
-        shift: Maximum random shift of the search crop centre, search-crop pixels.
+        shift: Translation of the target from the search-crop centre: uniform in
+            ``±shift`` crop pixels per axis (SiamFC: 4-8; SiamRPN-style: 64).
         stretch: Maximum relative stretch of the search crop side (SiamFC: 0.05).
+        motion: Target motion in the scene between frames; strength: std in target sizes.
+        camera: Camera (background) motion; strength: std in pixels.
+        scale: Scale change; strength: std of the log scale.
+        aspect: Aspect-ratio change; strength: std of the log aspect.
+        rotation: In-plane rotation change; strength: std in degrees.
+        deformation: Non-rigid deformation; strength: displacement std as a fraction of the target's side.
+        occlusion: An occluder over the target in the search frame; strength: largest covered fraction.
+        distractors: Look-alikes with the target's texture family; strength: the most of them.
+        illumination: Brightness/contrast/colour cast/shadow; strength: std of the log gain.
+        blur: Motion or defocus blur; strength: 1 = motion up to 12 px or defocus sigma up to 2 px.
+        noise: Sensor noise; strength: largest std in grey levels.
+        jpeg: JPEG artefacts; strength in [0, 1]: 1 = quality down to 15.
+        grayscale_prob: Chance that both crops are grey.
+        exemplar_effects: Factor on the image-effect probabilities for the exemplar crop.
+        negative_prob: Chance of a negative pair (target absent from the search crop).
+        negative_distractor_prob: Chance that a negative's crop is centred on a distractor.
+        bank_seed: Seed of the texture bank.
     """
 
     exemplar_size: int = 127
@@ -48,21 +82,116 @@ class PairConfig:
     context: float = 0.5
     frame_size: tuple[int, int] = (320, 320)
     target_size: tuple[float, float] = (20.0, 90.0)
-    aspect_range: tuple[float, float] = (0.5, 2.0)
-    clutter: tuple[int, int] = (4, 16)
-    distractor_prob: float = 0.5
-    motion: float = 0.3
-    camera_motion: float = 6.0
-    scale_change: float = 0.1
-    aspect_change: float = 0.08
-    rotation: float = 8.0
-    brightness: float = 0.12
+    aspect_range: tuple[float, float] = (0.4, 2.5)
+    clutter: tuple[int, int] = (4, 14)
     shift: float = 8.0
     stretch: float = 0.05
+    motion: Effect = _fx(1.0, 0.3)
+    camera: Effect = _fx(1.0, 6.0)
+    scale: Effect = _fx(0.8, 0.12)
+    aspect: Effect = _fx(0.5, 0.1)
+    rotation: Effect = _fx(0.5, 12.0)
+    deformation: Effect = _fx(0.4, 0.06)
+    occlusion: Effect = _fx(0.25, 0.45)
+    distractors: Effect = _fx(0.6, 3.0)
+    illumination: Effect = _fx(0.6, 0.2)
+    blur: Effect = _fx(0.3, 1.0)
+    noise: Effect = _fx(0.4, 8.0)
+    jpeg: Effect = _fx(0.3, 0.6)
+    grayscale_prob: float = 0.05
+    exemplar_effects: float = 0.5
+    negative_prob: float = 0.1
+    negative_distractor_prob: float = 0.6
+    bank_seed: int = 0
 
 
-def _log_uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
-    return math.exp(rng.uniform(math.log(lo), math.log(hi)))
+def _inside_frame(center: np.ndarray, frame_size: tuple[int, int]) -> bool:
+    return 0 <= center[0] < frame_size[1] and 0 <= center[1] < frame_size[0]
+
+
+def render_frames(rng: np.random.Generator, cfg: PairConfig) -> dict:
+    """Render the exemplar frame and the search frame of one pair.
+
+    Returns:
+        Dict with ``frames`` (two ``[H, W, 3]`` uint8), ``box_z`` (``[4]``),
+        ``box_x`` (``[4]``, or ``None`` for a negative), ``center_x`` (``[2]``:
+        where the target, or the decoy of a negative, is in the search frame)
+        and ``negative``; or ``None`` when the target left a frame.
+    """
+    fh, fw = cfg.frame_size
+    bank = cfg.bank_seed
+    cam_std = cfg.camera.strength if cfg.camera.fires(rng) else 0.0
+    margin = int(4 * cfg.camera.strength) + 8
+    scene_img = scene.background(rng, fh + 2 * margin, fw + 2 * margin,
+                                 int(rng.integers(cfg.clutter[0], cfg.clutter[1], endpoint=True)), bank)
+    size = log_uniform(rng, *cfg.target_size)
+    aspect = log_uniform(rng, *cfg.aspect_range)
+    w0, h0 = size * math.sqrt(aspect), size / math.sqrt(aspect)
+    tex = scene.random_texture(rng, bank_seed=bank)
+    shape = scene.SHAPE_KINDS[rng.integers(len(scene.SHAPE_KINDS))]
+    target = scene.make_sprite(rng, w0, h0, tex, shape, bank)
+    c1 = np.array([rng.uniform(0.2, 0.8) * fw, rng.uniform(0.2, 0.8) * fh])
+
+    def look_alike() -> scene.Sprite:
+        return scene.make_sprite(rng, w0 * rng.uniform(0.75, 1.3), h0 * rng.uniform(0.75, 1.3),
+                                 scene.related_texture(rng, tex, bank),
+                                 shape if rng.random() < 0.5 else None, bank)
+
+    distractors = []  # (sprite, position in frame 1, motion to frame 2, angle)
+    if cfg.distractors.fires(rng):
+        for _ in range(int(rng.integers(1, max(int(cfg.distractors.strength), 1), endpoint=True))):
+            d = look_alike()
+            if rng.random() < 0.6:  # near the target, where it competes inside the search crop
+                ang = rng.uniform(0, 2 * math.pi)
+                pos = c1 + rng.uniform(1.1, 2.5) * size * np.array([math.cos(ang), math.sin(ang)])
+            else:
+                pos = rng.uniform([0, 0], [fw, fh])
+            distractors.append((d, pos, rng.normal(0, 0.2 * size, 2), rng.uniform(0, 360)))
+
+    c2 = c1 + (rng.normal(0, cfg.motion.strength * size, 2) if cfg.motion.fires(rng) else 0.0)
+    angle1 = rng.uniform(-180, 180) if rng.random() < 0.3 else rng.normal(0, 10)
+    angle2 = angle1 + (rng.normal(0, cfg.rotation.strength) if cfg.rotation.fires(rng) else 0.0)
+    s2 = math.exp(rng.normal(0, cfg.scale.strength)) if cfg.scale.fires(rng) else 1.0
+    a2 = math.exp(rng.normal(0, cfg.aspect.strength)) if cfg.aspect.fires(rng) else 1.0
+    cam = rng.normal(0, cam_std, 2)
+    target2 = scene.deform(target, rng, cfg.deformation.strength) if cfg.deformation.fires(rng) else target
+    negative = bool(rng.random() < cfg.negative_prob)
+    decoy = look_alike() if negative and rng.random() < cfg.negative_distractor_prob else None
+    occluder = None
+    if not negative and cfg.occlusion.fires(rng):
+        occ_spec = scene.related_texture(rng, tex, bank) if rng.random() < 0.3 else None
+        occluder = scene.make_sprite(rng, size * rng.uniform(0.5, 1.2), size * rng.uniform(0.5, 1.2), occ_spec,
+                                     None, bank)
+        # Place it so it covers up to `strength` of the target: centre at (1 − cover) target radii away.
+        cover = rng.uniform(0.1, 1.0) * cfg.occlusion.strength
+        ang = rng.uniform(0, 2 * math.pi)
+        occ_offset = (1.0 - cover) * size * np.array([math.cos(ang), math.sin(ang)])
+        occ_angle = rng.uniform(0, 360)
+
+    frames, boxes = [], []
+    for k, offset in enumerate((np.zeros(2), cam)):
+        ox, oy = (margin + np.round(offset)).astype(int).clip(0, 2 * margin)
+        frame = scene_img[oy:oy + fh, ox:ox + fw].copy()
+        shift = np.array([margin - ox, margin - oy], np.float64)  # scene -> this frame
+        for d, pos, move, angle in distractors:
+            p = pos + (move if k else 0.0) + shift
+            paste(frame, d, sprite_matrix(d, tuple(p), (1.0, 1.0), angle + (8.0 * k)))
+        if k == 0:
+            box = paste(frame, target, sprite_matrix(target, tuple(c1), (1.0, 1.0), angle1))
+        elif not negative:
+            box = paste(frame, target2, sprite_matrix(target2, tuple(c2), (s2 * math.sqrt(a2), s2 / math.sqrt(a2)),
+                                                      angle2))
+            if occluder is not None:
+                paste(frame, occluder, sprite_matrix(occluder, tuple(c2 + occ_offset), (1.0, 1.0), occ_angle))
+        else:
+            box = None
+            if decoy is not None:  # a look-alike where the target would be: the hardest negative
+                paste(frame, decoy, sprite_matrix(decoy, tuple(c2), (1.0, 1.0), rng.uniform(0, 360)))
+        frames.append(frame)
+        boxes.append(box)
+    if boxes[0] is None or (not negative and boxes[1] is None) or not _inside_frame(c2, cfg.frame_size):
+        return None
+    return {"frames": frames, "box_z": boxes[0], "box_x": boxes[1], "center_x": c2, "negative": negative}
 
 
 def render_pair(seed: int, index: int, cfg: PairConfig) -> dict[str, np.ndarray]:
@@ -70,67 +199,35 @@ def render_pair(seed: int, index: int, cfg: PairConfig) -> dict[str, np.ndarray]
 
     Returns:
         Dict with ``exemplar`` ``[Z, Z, 3]`` uint8 BGR, ``search`` ``[S, S, 3]``
-        uint8 BGR and ``box`` ``[4]`` float64, the target's ``(x, y, w, h)`` in
-        search-crop pixels.
+        uint8 BGR, ``box`` ``[4]`` float64, the target's ``(x, y, w, h)`` in
+        search-crop pixels (wholly outside the crop for a negative pair), and
+        ``negative`` (bool).
     """
-    rng = np.random.default_rng([seed, index])
-    fh, fw = cfg.frame_size
-    margin = int(4 * cfg.camera_motion) + 8
-    scene = render.background(rng, fh + 2 * margin, fw + 2 * margin, int(rng.integers(*cfg.clutter, endpoint=True)))
-
-    size = _log_uniform(rng, *cfg.target_size)
-    aspect = _log_uniform(rng, *cfg.aspect_range)
-    w0, h0 = size * math.sqrt(aspect), size / math.sqrt(aspect)
-    target = render.random_sprite(rng, w0, h0)
-    distractors = []
-    if rng.random() < cfg.distractor_prob:
-        for _ in range(int(rng.integers(1, 4))):
-            d = render.random_sprite(rng, w0 * rng.uniform(0.7, 1.3), h0 * rng.uniform(0.7, 1.3), target.texture_kind)
-            distractors.append((d, rng.uniform(0, fw), rng.uniform(0, fh), rng.uniform(0, 360)))
-
-    c1 = np.array([rng.uniform(0.15, 0.85) * fw, rng.uniform(0.15, 0.85) * fh])
-    c2 = c1 + rng.normal(0, cfg.motion * size, 2)
-    angle1 = rng.uniform(-180, 180) if rng.random() < 0.3 else rng.normal(0, 10)
-    angle2 = angle1 + rng.normal(0, cfg.rotation)
-    s2 = math.exp(rng.normal(0, cfg.scale_change))
-    a2 = math.exp(rng.normal(0, cfg.aspect_change))
-    cam = rng.normal(0, cfg.camera_motion, 2)
-
-    frames, boxes = [], []
-    for center, scale_xy, angle, offset in (
-        (c1, (1.0, 1.0), angle1, np.zeros(2)),
-        (c2, (s2 * math.sqrt(a2), s2 / math.sqrt(a2)), angle2, cam),
-    ):
-        ox, oy = (margin + np.round(offset)).astype(int).clip(0, 2 * margin)
-        frame = scene[oy:oy + fh, ox:ox + fw].copy()
-        for d, dx, dy, da in distractors:
-            render.paste(frame, d, render.sprite_matrix(d, (dx - ox + margin, dy - oy + margin), (1, 1), da))
-        box = render.paste(frame, target, render.sprite_matrix(target, tuple(center), scale_xy, angle))
-        frames.append(frame)
-        boxes.append(box)
-    if boxes[0] is None or boxes[1] is None:  # target left the frame: draw another pair
-        return render_pair(seed, index + (1 << 40), cfg)
-
-    gain = math.exp(rng.normal(0, cfg.brightness))
-    bias = rng.normal(0, cfg.brightness) * 255
-    frames[1] = render.photometric(frames[1], gain, bias, rng.uniform(0.9, 1.1, 3))
-
-    box1, box2 = boxes
-    s_z, s_x = geometry.context_sizes(box1[2], box1[3], cfg.context, cfg.exemplar_size, cfg.search_size)
-    exemplar = geometry.crop_square(frames[0], tuple(geometry.box_center(box1)), s_z, cfg.exemplar_size)
-    # The search crop is sized from frame 1's target, as at tracking time, so the
-    # scale change between frames is visible to the network; shift and stretch it.
-    s_x *= 1.0 + rng.uniform(-cfg.stretch, cfg.stretch)
-    shift = rng.uniform(-cfg.shift, cfg.shift, 2) * s_x / cfg.search_size
-    search_center = tuple(geometry.box_center(box2) + shift)
-    search = geometry.crop_square(frames[1], search_center, s_x, cfg.search_size)
-    box = geometry.image_to_crop(box2, search_center, s_x, cfg.search_size)
-    return {"exemplar": exemplar, "search": search, "box": box}
+    for attempt in range(16):  # the target may leave a frame: draw again from a derived stream
+        rng = np.random.default_rng([seed, index, _STREAM, attempt])
+        drawn = render_frames(rng, cfg)
+        if drawn is not None:
+            break
+    else:
+        raise RuntimeError(f"pair {index} of seed {seed}: the target left the frame 16 times; "
+                           f"check frame_size {cfg.frame_size} against target_size {cfg.target_size}")
+    frame_z, frame_x = drawn["frames"]
+    return crop_pair(frame_z, drawn["box_z"], frame_x, drawn["box_x"], rng, cfg, center_x=drawn["center_x"])
 
 
 def to_tensor(image: np.ndarray) -> torch.Tensor:
     """``[H, W, 3]`` uint8 → ``[3, H, W]`` float32 with raw 0..255 values (SiamFC convention)."""
     return torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1))).float()
+
+
+def pair_to_item(pair: dict) -> dict[str, torch.Tensor]:
+    """A rendered or read pair as a training item (the dict every task consumes)."""
+    return {
+        "exemplar": to_tensor(pair["exemplar"]),
+        "search": to_tensor(pair["search"]),
+        "box": torch.from_numpy(np.asarray(pair["box"], np.float64)).float(),
+        "negative": torch.tensor(bool(pair.get("negative", False))),
+    }
 
 
 class SyntheticPairs(Dataset):
@@ -139,20 +236,20 @@ class SyntheticPairs(Dataset):
     Args:
         seed: Stream seed; item ``i`` is a pure function of ``(seed, i)``.
         length: Number of items (an epoch).
-        config: Rendering options; keyword overrides are applied on top.
+        config: Rendering options; keyword overrides (any :class:`PairConfig`
+            field; effects as ``{prob, strength}`` mappings) are applied on top.
 
     Items are dicts: ``exemplar`` ``[3, Z, Z]`` float32 (0..255, BGR),
     ``search`` ``[3, S, S]`` float32, ``box`` ``[4]`` float32 (target in
-    search-crop pixels, ``(x, y, w, h)``).
+    search-crop pixels, ``(x, y, w, h)``; outside the crop for negatives) and
+    ``negative`` (bool scalar tensor).
+
+    Raises:
+        TypeError: on an unknown option, naming it.
     """
 
     def __init__(self, seed: int = 0, length: int = 100_000, config: PairConfig | None = None, **overrides):
-        base = asdict(config or PairConfig())
-        unknown = set(overrides) - set(base)
-        if unknown:
-            raise TypeError(f"unknown synthetic data option(s) {sorted(unknown)}; valid: {sorted(base)}")
-        base.update({k: tuple(v) if isinstance(v, (list, tuple)) else v for k, v in overrides.items()})
-        self.config = PairConfig(**base)
+        self.config = normalise_options(PairConfig, config, overrides, "synthetic data")
         self.seed = int(seed)
         self.length = int(length)
 
@@ -162,12 +259,7 @@ class SyntheticPairs(Dataset):
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
         if not 0 <= index < self.length:
             raise IndexError(f"index {index} out of range for {self.length} pairs")
-        pair = render_pair(self.seed, int(index), self.config)
-        return {
-            "exemplar": to_tensor(pair["exemplar"]),
-            "search": to_tensor(pair["search"]),
-            "box": torch.from_numpy(pair["box"]).float(),
-        }
+        return pair_to_item(render_pair(self.seed, int(index), self.config))
 
 
 def worker_init(_worker_id: int) -> None:

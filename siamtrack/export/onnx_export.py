@@ -82,6 +82,52 @@ def score_map_signature(model: nn.Module, spec: "ExportSpec") -> GraphSignature:
     return GraphSignature(["kernel"], ["response"], {"type": "score_map", "response_output": "response"})
 
 
+# ALTO exports only its generator, a SiamFC-family net: same graphs, same runtime tracker.
+register_signature("alto")(score_map_signature)
+
+
+@register_signature("siamrpn")
+def rpn_signature(model: nn.Module, spec: "ExportSpec") -> GraphSignature:
+    """SiamRPN bundles: ``cls_kernel``/``loc_kernel`` in, ``cls [N, 2k, R, R]`` and ``loc [N, 4k, R, R]``
+    out, and the anchor set (order of :mod:`siamtrack.targets.anchors`) as the ``anchors`` block."""
+    r = model.response_size(spec.exemplar_size, spec.search_size)
+    return GraphSignature(["cls_kernel", "loc_kernel"], ["cls", "loc"],
+                          {"type": "rpn", "cls_output": "cls", "loc_output": "loc"},
+                          extra={"anchors": model.anchors.to_meta(r)})
+
+
+# SiamResNet22 is SiamFC on another backbone: the same one-kernel, one-response graphs.
+register_signature("siamresnet22")(score_map_signature)
+
+
+@register_signature("ensemble")
+def ensemble_signature(model: nn.Module, spec: "ExportSpec") -> GraphSignature:
+    """SN−DN ensemble: two kernels in; the combined response (eq. 3.7) plus both nets' logits out.
+
+    The runtime tracks on ``response`` like any score-map bundle; the raw maps are for analysis.
+    """
+    return GraphSignature(
+        ["kernel_sn", "kernel_dn"], ["response", "response_sn", "response_dn"],
+        {"type": "score_map", "response_output": "response", "combine": "tanh(sn / 2) - tanh(dn / 2)",
+         "range": [-2.0, 2.0], "extra_outputs": ["response_sn", "response_dn"]})
+
+
+@register_signature("fusion")
+def fusion_signature(model: nn.Module, spec: "ExportSpec") -> GraphSignature:
+    """Coarse-fine fusion: shallow and deep kernels in; the fused map plus both raw maps out.
+
+    ``response`` lies on the shallow (stride-4) grid, which is what ``geometry.total_stride``
+    and ``geometry.response_size`` describe; the deep map is resampled onto it inside the graph.
+    """
+    r_shallow, r_deep = model.map_sizes(spec.exemplar_size, spec.search_size)
+    return GraphSignature(
+        ["kernel_shallow", "kernel_deep"], ["response", "response_shallow", "response_deep"],
+        {"type": "score_map", "response_output": "response", "extra_outputs": ["response_shallow", "response_deep"],
+         "fusion_weights": {"shallow": model.weights[0], "deep": model.weights[1]},
+         "maps": {"response_shallow": {"stride": model.shallow_stride, "size": r_shallow},
+                  "response_deep": {"stride": model.deep_stride, "size": r_deep}}})
+
+
 def signature_for(model: nn.Module, spec: "ExportSpec") -> GraphSignature:
     """The registered signature of ``spec.family``."""
     if spec.family not in SIGNATURES:

@@ -9,6 +9,7 @@ import numpy as np
 from siamtrack.runtime.backend import Backend
 from siamtrack.runtime.bundle import BundleError, require
 from siamtrack.runtime.siamfc import ScoreMapTracker
+from siamtrack.runtime.siamrpn import SiamRPNTracker
 
 __all__ = ["Tracker", "TRACKERS", "register_tracker", "tracker_from_backend"]
 
@@ -27,7 +28,7 @@ class Tracker(Protocol):
 
 
 #: ``head.type`` → tracker factory ``(backend, meta) -> Tracker``.
-TRACKERS: dict[str, Callable[[Backend, dict], Tracker]] = {"score_map": ScoreMapTracker}
+TRACKERS: dict[str, Callable[[Backend, dict], Tracker]] = {"score_map": ScoreMapTracker, "rpn": SiamRPNTracker}
 
 
 def register_tracker(head_type: str, factory: Callable[[Backend, dict], Tracker]) -> None:

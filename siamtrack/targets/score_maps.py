@@ -64,3 +64,19 @@ def balanced_weights(labels: torch.Tensor) -> torch.Tensor:
     w_pos = torch.where(n_neg > 0, 0.5, 1.0) / n_pos.clamp(min=1)
     w_neg = torch.where(n_pos > 0, 0.5, 1.0) / n_neg.clamp(min=1)
     return torch.where(pos, w_pos, w_neg)
+
+
+def inverted_labels(labels: torch.Tensor) -> torch.Tensor:
+    """Labels of the ensemble's dissimilarity net (thesis §3.2.1): ``1 − labels``.
+
+    Positives become negatives and vice versa, so :func:`balanced_weights`
+    gives every cell the same weight as for ``labels`` (half of each map's
+    loss still goes to the cells near the target, half to the rest).
+
+    Args:
+        labels: ``[B, 1, R, R]`` labels in ``{0, 1}``.
+
+    Returns:
+        ``[B, 1, R, R]`` float32 labels in ``{0, 1}``.
+    """
+    return 1.0 - labels

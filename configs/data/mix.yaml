@@ -1,0 +1,82 @@
+# A weighted mixture of pair sources, synthetic included. A source whose root is null (or weight 0)
+# is left out with a printed line, so one file serves any subset of datasets:
+#   siamtrack-train data=mix data.got10k_root=/data/GOT-10k data.vid_root=/data/ILSVRC2015
+#   siamtrack-train data=mix data.got10k_root=/data/GOT-10k data.train.sources.synthetic.weight=0.5
+seed: 0
+val_seed: 1000003
+exemplar_size: 127
+search_size: 255
+context: 0.5
+frame_range: 100
+got10k_root: null
+vid_root: null
+otb_root: null        # any OTB-style / generic folder of sequences
+vot_root: null
+train:
+  _target_: siamtrack.data.pairs.MixedPairs
+  _recursive_: false  # MixedPairs instantiates only the sources it keeps
+  seed: ${data.seed}
+  length: 200000
+  sources:
+    synthetic:
+      weight: 1.0
+      dataset:
+        _target_: siamtrack.data.synthetic.SyntheticPairs
+        seed: ${data.seed}
+        length: 200000
+        exemplar_size: ${data.exemplar_size}
+        search_size: ${data.search_size}
+        context: ${data.context}
+    got10k:
+      weight: 1.0
+      dataset:
+        _target_: siamtrack.data.pairs.TrackingPairs
+        layout: got10k
+        root: ${data.got10k_root}
+        seed: ${data.seed}
+        exemplar_size: ${data.exemplar_size}
+        search_size: ${data.search_size}
+        context: ${data.context}
+        frame_range: ${data.frame_range}
+    vid:
+      weight: 1.0
+      dataset:
+        _target_: siamtrack.data.pairs.TrackingPairs
+        layout: vid
+        root: ${data.vid_root}
+        seed: ${data.seed}
+        exemplar_size: ${data.exemplar_size}
+        search_size: ${data.search_size}
+        context: ${data.context}
+        frame_range: ${data.frame_range}
+    otb:
+      weight: 1.0
+      dataset:
+        _target_: siamtrack.data.pairs.TrackingPairs
+        layout: otb
+        root: ${data.otb_root}
+        seed: ${data.seed}
+        exemplar_size: ${data.exemplar_size}
+        search_size: ${data.search_size}
+        context: ${data.context}
+        frame_range: ${data.frame_range}
+    vot:
+      weight: 1.0
+      dataset:
+        _target_: siamtrack.data.pairs.TrackingPairs
+        layout: vot
+        root: ${data.vot_root}
+        seed: ${data.seed}
+        exemplar_size: ${data.exemplar_size}
+        search_size: ${data.search_size}
+        context: ${data.context}
+        frame_range: ${data.frame_range}
+val:
+  _target_: siamtrack.data.synthetic.SyntheticPairs
+  seed: ${data.val_seed}
+  length: 128
+  exemplar_size: ${data.exemplar_size}
+  search_size: ${data.search_size}
+  context: ${data.context}
+  shift: 32.0
+  negative_prob: 0.0

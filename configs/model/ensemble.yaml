@@ -1,0 +1,38 @@
+# Similarity / dissimilarity ensemble (ALTO thesis §3.2.1, eq. 3.7): two independent SiamFC nets,
+# SN on SiamFC's labels and DN on the inverted labels; response r = tanh(SN/2) - tanh(DN/2) in [-2, 2].
+#   siamtrack-train model=ensemble
+family: ensemble
+net:
+  # SN and DN as two independently initialised copies of one architecture (backbone/head are
+  # factories). For different architectures, target SiamEnsemble with similarity/dissimilarity nets.
+  _target_: siamtrack.models.ensemble.SiamEnsemble.twins
+  backbone:
+    _target_: siamtrack.models.backbones.alexnet.AlexNet
+    _partial_: true
+    width: 1.0
+  head:
+    _target_: siamtrack.models.heads.XCorr
+    _partial_: true
+    out_scale: 0.001
+    learn_bias: true
+task:
+  _target_: siamtrack.engine.tasks_scoremap.EnsembleTask
+  _partial_: true
+  radius: 16.0
+  separate_optimizers: true   # one SGD per net ("sn", "dn"), each on its own loss
+  family: ${model.family}
+input:
+  layout: NCHW
+  colour_order: BGR
+  range: [0, 255]
+  mean: [0.0, 0.0, 0.0]
+  std: [1.0, 1.0, 1.0]
+tracker:
+  scale_num: 3
+  scale_step: 1.0375
+  scale_penalty: 0.9745
+  scale_lr: 0.59
+  window_influence: 0.176
+  response_up: 16
+  min_scale: 0.2
+  max_scale: 5.0

@@ -1,0 +1,52 @@
+# SiamRPN (Li et al. 2018): AlexNet Siamese features + region-proposal head.
+#   siamtrack-train model=siamrpn data.train.shift=64
+# Train with a wide search-crop shift (pysot: 64 px) so targets appear off-centre and the
+# classifier must localise; the data group's default (8 px) is SiamFC's setting.
+family: siamrpn
+net:
+  _target_: siamtrack.models.siamrpn.SiamRPN
+  backbone:
+    _target_: siamtrack.models.backbones.alexnet.AlexNet
+    width: 1.0            # 2.0 gives SiamRPN's wider AlexNet (192/512/768/768/512 channels)
+  head:
+    _target_: siamtrack.models.rpn.UpChannelRPN   # or siamtrack.models.rpn.DepthwiseRPN (SiamRPN++)
+    _partial_: true       # SiamRPN passes in_channels and num_anchors from the backbone and anchors
+    hidden: null          # channels C' of the correlated features (null: the backbone's)
+  anchors:
+    _target_: siamtrack.targets.anchors.AnchorGenerator
+    stride: 8             # must equal the backbone's total stride
+    ratios: [0.33, 0.5, 1.0, 2.0, 3.0]   # h / w
+    scales: [8.0]         # in units of stride: base area 64^2
+task:
+  _target_: siamtrack.engine.tasks_rpn.RPNTask
+  _partial_: true
+  assign:
+    _target_: siamtrack.targets.anchors.AssignConfig
+    pos_iou: 0.6          # IoU > 0.6: positive
+    neg_iou: 0.3          # IoU < 0.3: negative; in between: ignored
+    max_pos: 16           # positives sampled per pair
+    num_samples: 64       # negatives capped at num_samples - max_pos
+    neg_pair_samples: 16  # negatives per negative pair (batch["negative"])
+    neg_pair_radius: 3    # ... drawn within this many cells of the projected target
+  reg_weight: 1.2         # lambda in L = L_cls + lambda * L_reg
+  reg_loss: smooth_l1     # smooth_l1 (eq. 13) | l1 (pysot)
+  sigma: 3.0              # smooth-L1 sigma: quadratic for |x| < 1 / sigma^2
+  warmup_steps: 0         # linear LR warm-up on top of the optimiser's decay
+  warmup_start: 0.1       # LR multiplier at step 0 of the warm-up
+  freeze_backbone_steps: 0  # steps with freeze_layers frozen (useful with pretrained weights)
+  freeze_layers: null     # backbone attributes, e.g. [conv1, conv2, conv3]; null: the whole backbone
+  family: ${model.family}
+# Written into the exported bundle; the runtime reads them from there.
+input:
+  layout: NCHW
+  colour_order: BGR
+  range: [0, 255]
+  mean: [0.0, 0.0, 0.0]
+  std: [1.0, 1.0, 1.0]
+tracker:
+  penalty_k: 0.04         # scale/aspect change penalty exp(-k (r_c s_c - 1)); pysot AlexNet: 0.16 at 287
+  window_influence: 0.44  # cosine window weight; pysot AlexNet: 0.40 at 287
+  lr: 0.4                 # size update rate, times penalty * score; pysot AlexNet: 0.30 at 287
+  min_size: 10.0          # smallest box side in image pixels
+  top_k: 5                # candidates returned by SiamRPNTracker.track (0: none)
+  nms_iou: 0.5            # IoU threshold of the candidates' NMS

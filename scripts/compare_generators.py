@@ -1,0 +1,89 @@
+"""Does the full synthetic generator teach tracking better than the spine's first one?
+
+Trains the same half-width SiamFC twice with the same budget (seed, steps,
+schedule): once on ``data=synthetic_v1`` (the spine's first generator), once on
+``data=synthetic`` (the full generator); exports both bundles and evaluates
+them, plus NCC template matching, one-pass on the synthetic benchmark
+``synthetic_benchmark(seed=0, num_sequences=8, length=60)`` in both renderer
+versions (1: the spine's renderer, which the first generator also uses; 2: the
+full renderer). Prints the success AUCs and writes ``results.json``.
+
+Usage (about 15-20 minutes on 2 CPU cores; run under the shared lock)::
+
+    flock /tmp/siamtrack_heavy.lock python scripts/compare_generators.py [--steps 400] [--width 0.5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+
+from siamtrack.cli._hydra import CONFIG_DIR
+
+ROOT = Path(__file__).resolve().parents[1]
+GENERATORS = {"first generator (data=synthetic_v1)": "synthetic_v1", "full generator (data=synthetic)": "synthetic"}
+
+
+def train_and_export(data: str, steps: int, width: float, out: Path, seed: int) -> Path:
+    """Train SiamFC on ``data`` and export it; returns the bundle folder."""
+    from siamtrack.cli.train import build_trainer
+    from siamtrack.export.bundle_from_checkpoint import export_checkpoint
+
+    overrides = ["experiment=demo", f"data={data}", f"run_name=compare_{data}", f"seed={seed}",
+                 f"model.net.backbone.width={width}", f"trainer.max_steps={steps}", "trainer.val_every=0",
+                 f"trainer.ckpt_every={steps}", "trainer.images_every=0", "trainer.progress=false"]
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        cfg = compose("train", overrides=overrides)
+    run_dir = out / "runs" / data
+    t0 = time.perf_counter()
+    result = build_trainer(cfg, run_dir).fit()
+    print(f"[{data}] trained {result['step']} steps in {time.perf_counter() - t0:.0f} s; "
+          f"val {result['initial']} -> {result['final']}", flush=True)
+    bundle = out / "bundles" / data
+    _, report = export_checkpoint(result["checkpoint"], bundle)
+    print(f"[{data}] exported {bundle} (parity worst rel {report.worst_rel:.1e})", flush=True)
+    return bundle
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--steps", type=int, default=400, help="training steps per generator (the demo's 400)")
+    parser.add_argument("--width", type=float, default=0.5, help="AlexNet width multiplier")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--num-sequences", type=int, default=8)
+    parser.add_argument("--length", type=int, default=60)
+    parser.add_argument("--versions", type=int, nargs="+", default=[1, 2], help="benchmark renderer versions")
+    parser.add_argument("--out", type=Path, default=ROOT / "outputs" / "compare_generators")
+    args = parser.parse_args()
+
+    from siamtrack.data.sequences import synthetic_benchmark
+    from siamtrack.eval import evaluate_trackers, print_table
+    from siamtrack.eval.baselines import TemplateMatchingTracker
+    from siamtrack.runtime import load_tracker
+
+    bundles = {name: train_and_export(data, args.steps, args.width, args.out, args.seed)
+               for name, data in GENERATORS.items()}
+    trackers = {name: (lambda b=b: load_tracker(b)) for name, b in bundles.items()}
+    trackers["ncc template matching"] = TemplateMatchingTracker
+    table: dict[str, dict[str, float]] = {}
+    for version in args.versions:
+        bench = dict(seed=0, num_sequences=args.num_sequences, length=args.length, version=version)
+        print(f"\nsynthetic benchmark {bench}", flush=True)
+        results = evaluate_trackers(trackers, synthetic_benchmark(**bench), progress=False)
+        print_table(results)
+        table[f"benchmark_v{version}"] = {name: float(r.aggregate.auc) for name, r in results.items()}
+    print("\nsuccess AUC (one-pass):")
+    for bench_name, aucs in table.items():
+        print(f"  {bench_name}: " + ", ".join(f"{n} {a:.3f}" for n, a in aucs.items()))
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "results.json").write_text(json.dumps({"steps": args.steps, "width": args.width, "seed": args.seed,
+                                                       "auc": table}, indent=2))
+    print(f"results in {args.out / 'results.json'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,215 @@
+"""SiamRPN training task: anchor targets, the RPN loss, LR warm-up and a frozen-backbone phase."""
+
+from __future__ import annotations
+
+from contextlib import AbstractContextManager, contextmanager
+from typing import Callable, Iterator, Sequence
+
+import torch
+from torch import nn
+from torchvision.ops import box_convert, box_iou, nms
+from torchvision.utils import draw_bounding_boxes
+
+from siamtrack.engine.tasks import Batch, Task, _bgr_to_rgb01, _draw_boxes
+from siamtrack.losses_rpn import REG_LOSSES, rpn_loss
+from siamtrack.targets.anchors import AssignConfig, assign_targets, box_seeds, decode
+
+
+class RPNTask(Task):
+    """SiamRPN-family training: sampled anchor labels, softmax + smooth-L1 loss.
+
+    Targets are pure functions of each pair's box (:func:`assign_targets`);
+    the positive/negative sampling uses a generator per pair seeded from
+    ``batch["seed"]`` when the data path provides one, else from the box bytes
+    (:func:`box_seeds`), so a resumed run samples exactly as an uninterrupted one.
+    ``batch["negative"]`` (optional ``[B]`` bool) marks negative pairs.
+
+    The learning rate and the frozen layers are pure functions of the global
+    step, applied inside :meth:`train_step`:
+
+    * warm-up: for ``t < warmup_steps`` the optimiser's rate (the trainer's
+      decay schedule) is multiplied by ``warmup_start + (1 − warmup_start) · t / warmup_steps``
+      for that step only;
+    * frozen backbone: for ``t < freeze_backbone_steps`` the layers in
+      ``freeze_layers`` (backbone attribute names; ``None`` = the whole
+      backbone) get ``requires_grad = False`` and eval-mode BatchNorm, as pysot
+      does before it starts training its backbone. Their parameters stay in
+      the optimiser; with no gradient SGD leaves them (and their momentum) alone.
+
+    Args:
+        model: A :class:`~siamtrack.models.siamrpn.SiamRPN`.
+        assign: Assignment thresholds and sampling caps.
+        reg_weight: λ of ``L_cls + λ · L_reg``.
+        reg_loss: ``smooth_l1`` or ``l1``.
+        sigma: Smooth-L1 σ.
+        warmup_steps: Steps of linear LR warm-up (0: none).
+        warmup_start: LR multiplier at step 0 of the warm-up.
+        freeze_backbone_steps: Steps with the frozen layers frozen (0: none).
+        freeze_layers: Backbone attributes to freeze, e.g. ``["conv1", "conv2", "conv3"]``.
+        family: Family name recorded in checkpoints and bundles.
+    """
+
+    family = "siamrpn"
+
+    def __init__(self, model: nn.Module, assign: AssignConfig | None = None, reg_weight: float = 1.2,
+                 reg_loss: str = "smooth_l1", sigma: float = 3.0, warmup_steps: int = 0, warmup_start: float = 0.1,
+                 freeze_backbone_steps: int = 0, freeze_layers: Sequence[str] | None = None,
+                 family: str = "siamrpn"):
+        if reg_loss not in REG_LOSSES:
+            raise ValueError(f"reg_loss={reg_loss!r}; expected one of {REG_LOSSES}")
+        if not 0.0 < warmup_start <= 1.0:
+            raise ValueError(f"warmup_start must lie in (0, 1], got {warmup_start}")
+        self.model = model
+        # Cached: a DDP wrapper (Task.wrap_modules) hides the model's attributes.
+        self.anchor_gen, self.stride = model.anchors, model.total_stride
+        self.assign = assign or AssignConfig()
+        self.reg_weight, self.reg_loss, self.sigma = float(reg_weight), reg_loss, float(sigma)
+        self.warmup_steps, self.warmup_start = int(warmup_steps), float(warmup_start)
+        self.freeze_backbone_steps = int(freeze_backbone_steps)
+        backbone = model.backbone
+        names = list(freeze_layers) if freeze_layers is not None else None
+        missing = [n for n in names or [] if not isinstance(getattr(backbone, n, None), nn.Module)]
+        if missing:
+            raise ValueError(f"freeze_layers {missing} are not modules of {type(backbone).__name__}")
+        self._frozen_modules = [getattr(backbone, n) for n in names] if names is not None else [backbone]
+        self.family = family
+
+    def modules(self) -> dict[str, nn.Module]:
+        return {"model": self.model}
+
+    def param_groups(self) -> dict[str, list[nn.Parameter]]:
+        # Every parameter, frozen or not: the freeze is temporary, so frozen layers must
+        # already be in the optimiser when they thaw.
+        return {"model": list(self.model.parameters())}
+
+    # ---------------------------------------------------------------- targets
+    def targets(self, cls: torch.Tensor, batch: Batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Anchors, labels and regression targets for a batch.
+
+        Args:
+            cls: ``[B, 2k, R, R]`` head output (only its size is used).
+            batch: With ``box`` ``[B, 4]`` and ``search`` ``[B, 3, S, S]``;
+                optional ``negative`` ``[B]`` bool and ``seed`` ``[B]`` int.
+
+        Returns:
+            ``anchors [A, 4]`` (cx, cy, w, h) in search-crop pixels, ``labels
+            [B, A]`` in {1, 0, −1}, ``deltas [B, A, 4]``, on ``cls``' device.
+        """
+        anchors = self.anchor_gen.grid(cls.shape[-1], batch["search"].shape[-1] / 2.0, cls.device)
+        seeds = batch["seed"].tolist() if "seed" in batch else box_seeds(batch["box"])
+        labels, deltas = assign_targets(anchors, batch["box"], self.assign, seeds, batch.get("negative"),
+                                        self.stride)
+        return anchors, labels, deltas
+
+    def _loss(self, cls, loc, labels, deltas) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        return rpn_loss(cls, loc, labels, deltas, self.reg_weight, self.reg_loss, self.sigma)
+
+    def step(self, batch: Batch) -> tuple[torch.Tensor, dict[str, float]]:
+        cls, loc = self.model(batch["exemplar"], batch["search"])
+        _, labels, deltas = self.targets(cls, batch)
+        loss, cls_loss, reg_loss = self._loss(cls, loc, labels, deltas)
+        return loss, {"loss": loss.item(), "cls_loss": cls_loss.item(), "reg_loss": reg_loss.item(),
+                      "num_pos": float((labels == 1).sum()), "num_neg": float((labels == 0).sum())}
+
+    # ------------------------------------------------------- schedule hooks
+    def lr_factor(self, step: int) -> float:
+        """Warm-up multiplier of the learning rate at global ``step`` (1 after the warm-up)."""
+        if step >= self.warmup_steps:
+            return 1.0
+        return self.warmup_start + (1.0 - self.warmup_start) * step / self.warmup_steps
+
+    def set_frozen(self, frozen: bool) -> None:
+        """Freeze (no gradient, BN statistics fixed) or thaw the configured backbone layers."""
+        for module in self._frozen_modules:
+            module.requires_grad_(not frozen)
+            module.train(not frozen and self.model.training)
+
+    def train_step(self, batch: Batch, optimizers: dict[str, torch.optim.Optimizer],
+                   autocast: Callable[[], AbstractContextManager], backward: Callable[[torch.Tensor, str], None],
+                   step: int) -> dict[str, float]:
+        if self.freeze_backbone_steps:
+            self.set_frozen(step < self.freeze_backbone_steps)
+        factor = self.lr_factor(step)
+        with _scaled_lr(optimizers.values(), factor):
+            stats = super().train_step(batch, optimizers, autocast, backward, step)
+        stats["lr_factor"] = factor
+        return stats
+
+    # ------------------------------------------------------------ evaluation
+    @torch.no_grad()
+    def validate(self, batch: Batch) -> dict[str, torch.Tensor]:
+        """Per pair: the losses, and the IoU / centre error of the top-scoring decoded anchor.
+
+        The top anchor is the raw argmax of the foreground probability (no
+        penalty or window), so it measures the network alone.
+        """
+        cls, loc = self.model(batch["exemplar"], batch["search"])
+        anchors, labels, deltas = self.targets(cls, batch)
+        parts = [self._loss(cls[i:i + 1], loc[i:i + 1], labels[i:i + 1], deltas[i:i + 1])
+                 for i in range(cls.shape[0])]
+        best = _top_boxes(cls, loc, anchors, 1)[0][:, 0]  # [B, 4] cxcywh
+        target = box_convert(batch["box"].float(), "xywh", "cxcywh")
+        iou = box_iou(box_convert(best, "cxcywh", "xyxy"), box_convert(target, "cxcywh", "xyxy")).diagonal()
+        return {"loss": torch.stack([p[0] for p in parts]), "cls_loss": torch.stack([p[1] for p in parts]),
+                "reg_loss": torch.stack([p[2] for p in parts]), "top1_iou": iou,
+                "peak_error_px": (best[:, :2] - target[:, :2]).norm(dim=1)}
+
+    @torch.no_grad()
+    def images(self, batch: Batch) -> dict[str, torch.Tensor]:
+        """Exemplar | search crop with the ground truth (green) and the top-3 boxes after NMS (red)."""
+        n = min(4, batch["search"].shape[0])
+        z, x = batch["exemplar"][:n].float(), batch["search"][:n].float()
+        cls, loc = self.model(z, x)
+        anchors = self.anchor_gen.grid(cls.shape[-1], x.shape[-1] / 2.0, cls.device)
+        boxes, scores = _top_boxes(cls.float(), loc.float(), anchors, 3, nms_iou=0.5)
+        s = x.shape[-1]
+        search = _draw_boxes(_bgr_to_rgb01(x), batch["box"][:n])
+        drawn = []
+        for img, b, sc in zip(search, boxes, scores):
+            xyxy = box_convert(b[sc >= 0], "cxcywh", "xyxy").clamp(0, s)
+            drawn.append(draw_bounding_boxes((img * 255).to(torch.uint8).cpu(), xyxy.cpu(), colors="red",
+                                             width=1).float().div(255))
+        exemplar = torch.nn.functional.pad(_bgr_to_rgb01(z), [0, s - z.shape[-1], 0, s - z.shape[-2]])
+        return {"pairs": torch.cat([exemplar.cpu(), torch.stack(drawn)], 3)}
+
+
+def _top_boxes(cls: torch.Tensor, loc: torch.Tensor, anchors: torch.Tensor, top: int,
+               nms_iou: float | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """The ``top`` highest foreground-probability decoded boxes per pair.
+
+    Args:
+        cls: ``[B, 2k, R, R]`` logits; ``loc``: ``[B, 4k, R, R]``; ``anchors``: ``[A, 4]`` (cx, cy, w, h).
+        top: Boxes kept per pair.
+        nms_iou: If given, greedy NMS at this IoU before keeping the top ones.
+
+    Returns:
+        ``boxes [B, top, 4]`` (cx, cy, w, h) and ``scores [B, top]``; rows past
+        the available boxes hold score −1.
+    """
+    b = cls.shape[0]
+    fg = torch.softmax(cls.float().reshape(b, 2, -1), dim=1)[:, 1]  # [B, A]
+    boxes = decode(loc.float().reshape(b, 4, -1).transpose(1, 2), anchors[None])  # [B, A, 4]
+    out_boxes = boxes.new_zeros(b, top, 4)
+    out_scores = fg.new_full((b, top), -1.0)
+    for i in range(b):
+        keep = fg[i].argsort(descending=True)
+        if nms_iou is not None:
+            keep = nms(box_convert(boxes[i], "cxcywh", "xyxy"), fg[i], nms_iou)
+        keep = keep[:top]
+        out_boxes[i, :len(keep)] = boxes[i, keep]
+        out_scores[i, :len(keep)] = fg[i, keep]
+    return out_boxes, out_scores
+
+
+@contextmanager
+def _scaled_lr(optimizers, factor: float) -> Iterator[None]:
+    """Multiply every group's ``lr`` by ``factor`` for the enclosed step, then restore it exactly."""
+    groups = [g for opt in optimizers for g in opt.param_groups]
+    saved = [g["lr"] for g in groups]
+    for g in groups:
+        g["lr"] = g["lr"] * factor
+    try:
+        yield
+    finally:
+        for g, lr in zip(groups, saved):
+            g["lr"] = lr

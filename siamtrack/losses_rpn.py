@@ -1,0 +1,97 @@
+"""SiamRPN losses (Li et al. 2018, eqs. 11–13), outside the model.
+
+Head outputs are read in the anchor order of :mod:`siamtrack.targets.anchors`:
+``cls.reshape(B, 2, A)`` and ``loc.reshape(B, 4, A)`` list anchors row
+``a · R² + y · R + x``. Everything is computed in fp32 whatever the autocast
+dtype of the predictions.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+__all__ = ["REG_LOSSES", "rpn_cls_loss", "rpn_reg_loss", "rpn_loss"]
+
+REG_LOSSES = ("smooth_l1", "l1")
+
+
+def rpn_cls_loss(cls: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    """Balanced classification loss: NLL after a log-softmax over (background, foreground).
+
+    The mean NLL of the sampled positives and that of the sampled negatives
+    (each pooled over the batch) carry half the loss each; a class with no
+    sample in the batch contributes 0 (pysot's convention).
+
+    Args:
+        cls: ``[B, 2k, R, R]`` logits, channel ``c · k + a``.
+        labels: ``[B, A]`` in ``{1, 0, −1}`` (``A = k · R²``; −1 is ignored).
+
+    Returns:
+        Scalar loss.
+    """
+    logp = F.log_softmax(cls.float().reshape(cls.shape[0], 2, -1), dim=1)  # [B, 2, A]
+    if logp.shape[-1] != labels.shape[-1]:
+        raise ValueError(f"cls has {logp.shape[-1]} anchors per map, labels {labels.shape[-1]}")
+    loss = logp.new_zeros(())
+    for c in (0, 1):
+        mask = labels == c
+        if mask.any():
+            loss = loss - 0.5 * logp[:, c][mask].mean()
+    return loss
+
+
+def rpn_reg_loss(loc: torch.Tensor, deltas: torch.Tensor, labels: torch.Tensor, kind: str = "smooth_l1",
+                 sigma: float = 3.0) -> torch.Tensor:
+    """Regression loss on the positives only (eq. 13), normalised by their count.
+
+    Per positive anchor the loss of its four coordinates is summed; the sum
+    over the batch's positives is divided by their number (0 when there are
+    none). ``smooth_l1`` is ``0.5 σ² x²`` for ``|x| < 1/σ²`` and
+    ``|x| − 0.5/σ²`` beyond (Faster R-CNN's form; σ = 3 is its RPN setting);
+    ``l1`` is ``|x|`` (pysot).
+
+    Args:
+        loc: ``[B, 4k, R, R]`` predicted ``(dx, dy, dw, dh)``, channel ``j · k + a``.
+        deltas: ``[B, A, 4]`` targets.
+        labels: ``[B, A]``; 1 marks the positives.
+        kind: ``smooth_l1`` or ``l1``.
+        sigma: σ of the smooth-L1.
+
+    Returns:
+        Scalar loss.
+    """
+    if kind not in REG_LOSSES:
+        raise ValueError(f"reg_loss={kind!r}; expected one of {REG_LOSSES}")
+    pred = loc.float().reshape(loc.shape[0], 4, -1).transpose(1, 2)  # [B, A, 4]
+    pos = labels == 1
+    if not pos.any():
+        return pred.sum() * 0.0  # keeps the graph (and DDP's bookkeeping) connected
+    p, t = pred[pos], deltas.float()[pos]
+    if kind == "l1":
+        per = (p - t).abs()
+    else:
+        per = F.smooth_l1_loss(p, t, reduction="none", beta=1.0 / (sigma * sigma))
+    return per.sum() / pos.sum()
+
+
+def rpn_loss(cls: torch.Tensor, loc: torch.Tensor, labels: torch.Tensor, deltas: torch.Tensor,
+             reg_weight: float = 1.2, kind: str = "smooth_l1",
+             sigma: float = 3.0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``L = L_cls + λ · L_reg`` (eq. 11).
+
+    Args:
+        cls: ``[B, 2k, R, R]`` logits.
+        loc: ``[B, 4k, R, R]`` regressions.
+        labels: ``[B, A]`` in ``{1, 0, −1}``.
+        deltas: ``[B, A, 4]`` regression targets.
+        reg_weight: λ (1.2 in SiamRPN/pysot).
+        kind: Regression loss, see :func:`rpn_reg_loss`.
+        sigma: Smooth-L1 σ.
+
+    Returns:
+        ``(total, cls_loss, reg_loss)`` scalars.
+    """
+    cls_loss = rpn_cls_loss(cls, labels)
+    reg_loss = rpn_reg_loss(loc, deltas, labels, kind, sigma)
+    return cls_loss + reg_weight * reg_loss, cls_loss, reg_loss

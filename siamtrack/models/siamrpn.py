@@ -1,0 +1,80 @@
+"""SiamRPN: Siamese features followed by a region-proposal head (Li et al. 2018)."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import torch
+from torch import nn
+
+from siamtrack.models.backbones.base import Backbone
+from siamtrack.targets.anchors import AnchorGenerator
+
+
+class SiamRPN(nn.Module):
+    """Siamese region-proposal tracker: per-anchor foreground scores and box regressions.
+
+    The network holds no tracking state: the template branch returns the two
+    kernels and the caller passes them back to the search branch (the ONNX
+    export split). Outputs follow the anchor order of
+    :mod:`siamtrack.targets.anchors`.
+
+    Args:
+        backbone: Shared embedding.
+        head: An RPN head (``template(z_feat)``, ``search(x_feat, cls_kernel,
+            loc_kernel)``, ``num_anchors``, ``in_channels``), or a factory
+            called as ``head(in_channels=backbone.out_channels,
+            num_anchors=anchors.num_anchors)`` — what a Hydra ``_partial_``
+            node gives, so configs never repeat channel counts.
+        anchors: The anchor shapes; their stride must be the backbone's.
+
+    Raises:
+        ValueError: if the head's channels or anchor count, or the anchors'
+            stride, disagree with the other parts.
+    """
+
+    def __init__(self, backbone: Backbone, head: nn.Module | Callable[..., nn.Module], anchors: AnchorGenerator):
+        super().__init__()
+        if not isinstance(head, nn.Module):
+            head = head(in_channels=backbone.out_channels, num_anchors=anchors.num_anchors)
+        if head.in_channels != backbone.out_channels:
+            raise ValueError(f"head expects {head.in_channels} channels, backbone gives {backbone.out_channels}")
+        if head.num_anchors != anchors.num_anchors:
+            raise ValueError(f"head predicts {head.num_anchors} anchors per cell, the anchor set has "
+                             f"{anchors.num_anchors} ({anchors})")
+        if anchors.stride != backbone.total_stride:
+            raise ValueError(f"anchor stride {anchors.stride} != backbone stride {backbone.total_stride}")
+        self.backbone = backbone
+        self.head = head
+        self.anchors = anchors  # plain data, not a parameter or buffer: no state on the network
+
+    @property
+    def total_stride(self) -> int:
+        """Stride of the score map in search-crop pixels."""
+        return self.backbone.total_stride
+
+    @property
+    def num_anchors(self) -> int:
+        """``k``: anchors per score-map cell."""
+        return self.anchors.num_anchors
+
+    def response_size(self, exemplar_size: int, search_size: int) -> int:
+        """Side ``R`` of the score maps (17 for 127/255 AlexNet, 19 for 271, 21 for 287).
+
+        Both head branches apply the same valid 3×3 conv to exemplar and search
+        features, so it cancels: ``R = f(S) − f(Z) + 1``.
+        """
+        return self.backbone.feature_size(search_size) - self.backbone.feature_size(exemplar_size) + 1
+
+    def template_branch(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``[B, 3, Z, Z]`` exemplars → ``(cls_kernel, loc_kernel)`` (shapes per head)."""
+        return self.head.template(self.backbone(z))
+
+    def search_branch(self, x: torch.Tensor, cls_kernel: torch.Tensor,
+                      loc_kernel: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``[N, 3, S, S]`` crops and kernels (batch 1 or N) → ``cls [N, 2k, R, R]``, ``loc [N, 4k, R, R]``."""
+        return self.head.search(self.backbone(x), cls_kernel, loc_kernel)
+
+    def forward(self, z: torch.Tensor, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``[B, 3, Z, Z]``, ``[B, 3, S, S]`` → ``(cls [B, 2k, R, R], loc [B, 4k, R, R])``."""
+        return self.search_branch(x, *self.template_branch(z))

@@ -1,0 +1,60 @@
+"""SiamRPN end to end: siamtrack-train model=siamrpn → export → runtime tracking; exact resume."""
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from conftest import PYTHON, ROOT, compose_train
+from siamtrack.cli.train import build_trainer
+from siamtrack.data.sequences import render_sequence
+from siamtrack.export.bundle_from_checkpoint import export_checkpoint
+from siamtrack.runtime import load_bundle_meta, load_tracker
+from siamtrack.runtime.siamrpn import SiamRPNTracker
+
+
+def run(module: str, *args: str, env) -> subprocess.CompletedProcess:
+    proc = subprocess.run([PYTHON, "-m", module, *args], cwd=ROOT, env=env, capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, f"{module} failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}"
+    return proc
+
+
+def test_train_export_track(tmp_path: Path, subprocess_env):
+    run("siamtrack.cli.train", "experiment=tiny", "model=siamrpn", "data.train.shift=64",
+        f"hydra.run.dir={tmp_path}/run", env=subprocess_env)
+    ckpt = tmp_path / "run/checkpoints/step_00000004.pt"
+    assert ckpt.is_file()
+    # in-process export: the CLI wrapper is family-agnostic and covered by the SiamFC e2e test
+    _, report = export_checkpoint(ckpt, tmp_path / "bundle", tracker_overrides={"window_influence": 0.3})
+    assert report.worst_rel <= 1e-4 and "synthetic pair search loc N=3" in str(report)
+    meta = load_bundle_meta(tmp_path / "bundle")
+    assert meta["family"] == "siamrpn" and meta["head"]["type"] == "rpn"
+    assert meta["tracker"]["window_influence"] == 0.3 and len(meta["anchors"]["boxes"]) == 5 * 17 * 17
+
+    tracker = load_tracker(tmp_path / "bundle", threads=1)
+    assert isinstance(tracker, SiamRPNTracker)
+    seq = render_sequence(seed=11, index=0, length=10)
+    tracker.init(seq.frame(0), seq.boxes[0])
+    for i in range(1, len(seq)):
+        result = tracker.track(seq.frame(i))
+        assert np.isfinite(result.box).all() and (result.box[2:] > 0).all() and 0 <= result.score <= 1
+        assert len(result.candidates) == meta["tracker"]["top_k"]
+
+
+def test_resume_continues_exactly(tmp_path: Path):
+    """Anchor sampling, warm-up and freezing are pure functions of pairs and step: a run resumed
+    from its step-2 checkpoint (inside both the warm-up and the frozen phase) ends where an
+    uninterrupted one does."""
+    overrides = ("model=siamrpn", "model.task.warmup_steps=3", "model.task.freeze_backbone_steps=3")
+    full = build_trainer(compose_train(*overrides), tmp_path / "full")
+    full.fit()
+    (tmp_path / "resumed/checkpoints").mkdir(parents=True)
+    shutil.copy(tmp_path / "full/checkpoints/step_00000002.pt", tmp_path / "resumed/checkpoints")
+    resumed = build_trainer(compose_train(*overrides, "trainer.resume=auto"), tmp_path / "resumed")
+    assert resumed.fit()["step"] == 4
+    a, b = full.task.model.state_dict(), resumed.task.model.state_dict()
+    for k in a:
+        assert torch.allclose(a[k].float(), b[k].float(), atol=1e-6, rtol=1e-5), k
