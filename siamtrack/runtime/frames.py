@@ -5,7 +5,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-__all__ = ["validate_frame"]
+from siamtrack.geometry import validate_box
+
+__all__ = ["validate_frame", "validate_init"]
 
 _EXPECTED = "a [H, W, 3] uint8 BGR image (or [H, W] / [H, W, 1] uint8 grey)"
 
@@ -41,3 +43,22 @@ def validate_frame(frame) -> np.ndarray:
     if frame.ndim != 3 or frame.shape[2] != 3:
         raise ValueError(f"frame has shape {frame.shape}; expected {_EXPECTED}")
     return np.ascontiguousarray(frame)
+
+
+def validate_init(frame, box) -> tuple[np.ndarray, np.ndarray]:
+    """Check a tracker's ``init`` arguments: a valid frame and a box that overlaps it.
+
+    Returns:
+        ``(frame [H, W, 3] uint8, box [4] float64)``.
+
+    Raises:
+        ValueError: for a bad frame, a box with non-positive size or non-finite
+            values, or a box wholly outside the frame.
+    """
+    frame = validate_frame(frame)
+    box = validate_box(box, "initial box")
+    height, width = frame.shape[:2]
+    x, y, w, h = box
+    if x >= width or y >= height or x + w <= 0 or y + h <= 0:
+        raise ValueError(f"initial box {box.tolist()} lies wholly outside the {width}x{height} frame")
+    return frame, box

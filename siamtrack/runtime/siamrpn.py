@@ -41,10 +41,10 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from siamtrack.geometry import box_center, context_sizes, crop_square, iou_xywh, validate_box
+from siamtrack.geometry import box_center, context_sizes, crop_square, iou_xywh
 from siamtrack.runtime.backend import Backend
 from siamtrack.runtime.bundle import BundleError, require
-from siamtrack.runtime.frames import validate_frame
+from siamtrack.runtime.frames import validate_frame, validate_init
 from siamtrack.runtime.preprocess import InputTransform, mean_colour
 
 __all__ = ["RPNParams", "RPNResult", "SiamRPNTracker", "cosine_window", "decode_deltas", "fg_probability",
@@ -270,12 +270,8 @@ class SiamRPNTracker:
             ValueError: for a bad frame, a box with non-positive size or
                 non-finite values, or a box wholly outside the frame.
         """
-        frame = validate_frame(frame)
-        box = validate_box(box, "initial box")
-        height, width = frame.shape[:2]
-        x, y, w, h = box
-        if x >= width or y >= height or x + w <= 0 or y + h <= 0:
-            raise ValueError(f"initial box {box.tolist()} lies wholly outside the {width}x{height} frame")
+        frame, box = validate_init(frame, box)
+        w, h = box[2:]
         p = self.params
         self._center = box_center(box)
         self._size = box[2:].copy()
