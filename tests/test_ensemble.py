@@ -145,6 +145,7 @@ def test_one_optimiser_variant_and_config():
     assert isinstance(model, SiamEnsemble) and cfg.model.family == "ensemble"
     # experiment=tiny's backbone width reaches both nets through the twins factory
     assert model.similarity.backbone.out_channels == model.dissimilarity.backbone.out_channels == 32
+    assert model.similarity.head.out_scale == -model.dissimilarity.head.out_scale > 0  # DN: opposite sign
     task = instantiate(cfg.model.task)(model=model)
     assert isinstance(task, EnsembleTask) and set(task.param_groups()) == {"sn", "dn"}
     single = EnsembleTask(model, separate_optimizers=False)

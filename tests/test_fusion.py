@@ -12,7 +12,7 @@ from siamtrack.models.backbones.alexnet import AlexNet
 from siamtrack.models.backbones.base import Backbone, FeatureInfo
 from siamtrack.models.backbones.resnet22 import CIResNet
 from siamtrack.models.fusion import SiamFusion, resample_to_grid
-from siamtrack.models.heads import XCorr
+from siamtrack.models.heads import XCorr, xcorr, xcorr_fft
 from siamtrack.targets.score_maps import balanced_weights, cell_positions, score_map_labels
 
 
@@ -164,3 +164,23 @@ def test_tensorboard_images_show_the_fused_response():
              "box": torch.tensor([[80.0, 60.0, 40.0, 30.0]])}
     grid = task.images(batch)["pairs"]
     assert grid.shape == (1, 3, 175, 3 * 175) and grid.min() >= 0 and grid.max() <= 1
+
+
+@pytest.mark.parametrize("kernel_batch", [1, 2])
+def test_fft_correlation_matches_the_direct_one_in_values_and_gradients(kernel_batch):
+    g = torch.Generator().manual_seed(0)
+    feats = torch.randn(2, 8, 29, 29, generator=g, requires_grad=True)
+    kern = torch.randn(kernel_batch, 8, 13, 13, generator=g, requires_grad=True)
+    direct, fast = xcorr(kern, feats), xcorr_fft(kern, feats)
+    assert fast.shape == direct.shape == (2, 1, 17, 17)
+    assert torch.allclose(fast, direct, atol=1e-4 * direct.abs().max().item())
+    weights = torch.randn_like(direct)
+    g_direct = torch.autograd.grad((direct * weights).sum(), (kern, feats))
+    g_fast = torch.autograd.grad((fast * weights).sum(), (kern, feats))
+    for a, b in zip(g_fast, g_direct):
+        assert torch.allclose(a, b, atol=1e-4 * b.abs().max().item())
+    head = XCorr(out_scale=0.5, fft_in_training=True)
+    with torch.no_grad():
+        trained = head.train()(kern, feats)
+        exported = head.eval()(kern, feats)  # eval (and ONNX export) uses the plain convolution
+    assert torch.allclose(trained, exported, atol=1e-4 * exported.abs().max().item())

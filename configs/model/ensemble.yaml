@@ -3,17 +3,24 @@
 #   siamtrack-train model=ensemble
 family: ensemble
 net:
-  # SN and DN as two independently initialised copies of one architecture (backbone/head are
-  # factories). For different architectures, target SiamEnsemble with similarity/dissimilarity nets.
+  # SN and DN as two independently initialised nets of one architecture (the parts are factories).
+  # For different architectures, target SiamEnsemble with explicit similarity/dissimilarity nets.
   _target_: siamtrack.models.ensemble.SiamEnsemble.twins
   backbone:
     _target_: siamtrack.models.backbones.alexnet.AlexNet
     _partial_: true
     width: 1.0
-  head:
+  head:                       # SN's head, as SiamFC
     _target_: siamtrack.models.heads.XCorr
     _partial_: true
     out_scale: 0.001
+    learn_bias: true
+  # DN's head has the opposite sign: at the target the correlation is close to the autocorrelation
+  # |theta(z)|^2, the map's largest value, which DN must turn into its minimum.
+  dissimilarity_head:
+    _target_: siamtrack.models.heads.XCorr
+    _partial_: true
+    out_scale: -0.001
     learn_bias: true
 task:
   _target_: siamtrack.engine.tasks_scoremap.EnsembleTask

@@ -12,6 +12,7 @@ net:
     _target_: siamtrack.models.heads.XCorr
     out_scale: 1.0e-4
     learn_bias: true
+    fft_in_training: true   # the grouped 25x25 conv's backward is ~10x slower on CPU than the FFT
   deep_head:                # on conv5, as SiamFC
     _target_: siamtrack.models.heads.XCorr
     out_scale: 0.001

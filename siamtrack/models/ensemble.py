@@ -11,8 +11,14 @@ combined response is their difference
 
 near +2 where both nets agree on the target (SN score ≈ +1, DN ≈ −1), near
 −2 where both agree on background, near 0 where they are unsure or disagree
-(e.g. patches that only partly overlap the target). Bounded scores rather than a raw logit
-difference keep one over-confident net from dominating the other.
+(e.g. patches that only partly overlap the target). Bounded scores rather
+than a raw logit difference keep one over-confident net from dominating.
+
+DN's head has the opposite sign of SN's (see :meth:`SiamEnsemble.twins`).
+With that, DN on inverted labels is, up to its bias, the same learning
+problem as SN on SiamFC's labels, since ``BCE(−c + b, 1 − y) = BCE(c − b, y)``
+for a correlation ``c``: with correlation heads the ensemble is two
+independently initialised similarity nets, and its gain is an ensemble's.
 """
 
 from __future__ import annotations
@@ -65,17 +71,26 @@ class SiamEnsemble(nn.Module):
         self.dissimilarity = dissimilarity
 
     @classmethod
-    def twins(cls, backbone: Callable[[], Backbone], head: Callable[[], nn.Module]) -> "SiamEnsemble":
-        """Build SN and DN as two independently initialised copies of one architecture.
+    def twins(cls, backbone: Callable[[], Backbone], head: Callable[[], nn.Module],
+              dissimilarity_head: Callable[[], nn.Module] | None = None) -> "SiamEnsemble":
+        """Build SN and DN as two independently initialised nets of one architecture.
 
-        Hydra passes ``backbone`` and ``head`` as ``_partial_`` factories, so each
-        call makes fresh modules with their own random initialisation.
+        Hydra passes the arguments as ``_partial_`` factories, so each call makes
+        fresh modules with their own random initialisation.
+
+        DN usually needs a head of the opposite sign (``XCorr(out_scale=-0.001)``):
+        with shared Siamese weights the correlation at the target is close to
+        the autocorrelation ``‖θ(z)‖² ≥ 0``, the largest value of the map, and
+        a positive fixed scale plus a bias cannot turn that into the minimum
+        that the inverted labels ask for (measured: such a DN stays at chance).
 
         Args:
-            backbone: ``() -> Backbone``.
-            head: ``() -> head module``.
+            backbone: ``() -> Backbone``, called once per net.
+            head: ``() -> head module`` of SN (and of DN when ``dissimilarity_head`` is ``None``).
+            dissimilarity_head: ``() -> head module`` of DN.
         """
-        return cls(SiamFC(backbone(), head()), SiamFC(backbone(), head()))
+        dn_head = dissimilarity_head if dissimilarity_head is not None else head
+        return cls(SiamFC(backbone(), head()), SiamFC(backbone(), dn_head()))
 
     @property
     def total_stride(self) -> int:

@@ -29,6 +29,29 @@ def xcorr(kernel: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
     return out.reshape(b, 1, out.shape[-2], out.shape[-1])
 
 
+def xcorr_fft(kernel: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
+    """:func:`xcorr` computed with real FFTs: the same values up to fp32 rounding.
+
+    For large kernels (e.g. 25×25 stride-4 exemplar features) the grouped
+    convolution of :func:`xcorr` is slow on CPU, its backward pass above all;
+    the FFT costs ``O(C·H·W·log(HW))`` whatever the kernel size. The
+    correlation ``IFFT(FFT(x) · conj(FFT(k)))`` is circular, but on the valid
+    ``(H − h + 1) × (W − w + 1)`` part no index wraps around. Computed in fp32.
+
+    Args:
+        kernel: ``[Bk, C, h, w]``, ``Bk`` 1 or ``B``.
+        features: ``[B, C, H, W]``.
+
+    Returns:
+        ``[B, 1, H − h + 1, W − w + 1]`` float32 responses.
+    """
+    size = features.shape[-2:]
+    h, w = kernel.shape[-2:]
+    spectrum = torch.fft.rfft2(features.float(), s=size) * torch.fft.rfft2(kernel.float(), s=size).conj()
+    out = torch.fft.irfft2(spectrum.sum(1, keepdim=True), s=size)
+    return out[..., :size[0] - h + 1, :size[1] - w + 1]
+
+
 class XCorr(nn.Module):
     """SiamFC head: ``F(z, x) = out_scale · (θ(z) ⋆ θ(x)) + b``.
 
@@ -36,14 +59,20 @@ class XCorr(nn.Module):
         out_scale: Fixed factor keeping initial logits small (SiamFC 0.001;
             SiamDW uses 0.1 on 512-channel features).
         learn_bias: Whether ``b`` is a learned scalar (else 0).
+        fft_in_training: Correlate with :func:`xcorr_fft` in training mode (about
+            10× faster for 25×25 kernels on CPU). Eval mode, and so the exported
+            graph, keeps the plain convolution, which ONNX has and which is fast
+            for the one kernel shared by all scales at tracking time.
     """
 
-    def __init__(self, out_scale: float = 0.001, learn_bias: bool = True):
+    def __init__(self, out_scale: float = 0.001, learn_bias: bool = True, fft_in_training: bool = False):
         super().__init__()
         self.out_scale = out_scale
         self.bias = nn.Parameter(torch.zeros(1)) if learn_bias else None
+        self.fft_in_training = fft_in_training
 
     def forward(self, kernel: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
         """See :func:`xcorr`; returns ``[B, 1, R, R]`` logits."""
-        out = xcorr(kernel, features) * self.out_scale
+        correlate = xcorr_fft if self.fft_in_training and self.training else xcorr
+        out = correlate(kernel, features) * self.out_scale
         return out + self.bias if self.bias is not None else out
