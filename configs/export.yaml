@@ -1,10 +1,18 @@
 # siamtrack-export: checkpoint -> bundle folder for the torch-free runtime.
 #   siamtrack-export checkpoint=runs/demo/checkpoints/step_00000600.pt output=exported/demo
+#   siamtrack-export checkpoint=... output=exported/demo_int8 quantize=int8
 checkpoint: null     # a step_XXXXXXXX.pt written by siamtrack-train
 output: exported/siamfc
 search_size: 255     # search crop side at tracking time (training may use 239)
 opset: 17
 tolerance: 1.0e-4    # parity: max |onnx - torch| / max |torch| on every check
+quantize: null       # null (fp32) | int8: static QDQ quantization calibrated on synthetic pairs
+quantize_options:    # siamtrack.export.quantize.QuantizeConfig
+  calibration_pairs: 64
+  check_pairs: 16
+  per_channel: true
+  reduce_range: false
+  min_correlation: 0.98  # export fails if int8 responses correlate less with fp32 on held-out pairs
 tracker: {}          # overrides of the bundle tracker settings, e.g. +tracker.window_influence=0.3 (unknown names fail)
 
 hydra:

@@ -1,14 +1,15 @@
 """Does the full synthetic generator teach tracking better than the spine's first one?
 
-Trains the same half-width SiamFC twice with the same budget (seed, steps,
-schedule): once on ``data=synthetic_v1`` (the spine's first generator), once on
-``data=synthetic`` (the full generator); exports both bundles and evaluates
-them, plus NCC template matching, one-pass on the synthetic benchmark
-``synthetic_benchmark(seed=0, num_sequences=8, length=60)`` in both renderer
-versions (1: the spine's renderer, which the first generator also uses; 2: the
-full renderer). Prints the success AUCs and writes ``results.json``.
+Trains the same half-width SiamFC with the same budget (seed, steps, schedule)
+on each row of :data:`GENERATORS`: ``data=synthetic_v1`` (the spine's first
+generator), ``data=synthetic`` (the full generator) and the full generator
+with 30 % of its scenes in the first generator's plainer style; exports the bundles and evaluates them, plus NCC
+template matching, one-pass on ``synthetic_benchmark(seed=1, num_sequences=12,
+length=80)`` in both renderer versions (1: the spine's renderer, which the first
+generator also uses; 2: the full renderer). Prints the success AUCs and writes
+``results.json``.
 
-Usage (about 15-20 minutes on 2 CPU cores; run under the shared lock)::
+Usage (about 30 minutes on 2 CPU cores; run under the shared lock)::
 
     flock /tmp/siamtrack_heavy.lock python scripts/compare_generators.py [--steps 400] [--width 0.5]
 """
@@ -25,27 +26,32 @@ from hydra import compose, initialize_config_dir
 from siamtrack.cli._hydra import CONFIG_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
-GENERATORS = {"first generator (data=synthetic_v1)": "synthetic_v1", "full generator (data=synthetic)": "synthetic"}
+#: label -> (run name, Hydra overrides). The last row mixes in the first generator's plainer scenes.
+GENERATORS = {
+    "first generator (data=synthetic_v1)": ("v1", ["data=synthetic_v1"]),
+    "full generator (data=synthetic)": ("full", ["data=synthetic"]),
+    "full generator + 30% plain scenes": ("full_mix", ["data=synthetic", "data.train.simple_style_prob=0.3"]),
+}
 
 
-def train_and_export(data: str, steps: int, width: float, out: Path, seed: int) -> Path:
-    """Train SiamFC on ``data`` and export it; returns the bundle folder."""
+def train_and_export(name: str, data_overrides: list[str], steps: int, width: float, out: Path, seed: int) -> Path:
+    """Train SiamFC with ``data_overrides`` and export it; returns the bundle folder."""
     from siamtrack.cli.train import build_trainer
     from siamtrack.export.bundle_from_checkpoint import export_checkpoint
 
-    overrides = ["experiment=demo", f"data={data}", f"run_name=compare_{data}", f"seed={seed}",
+    overrides = ["experiment=demo", *data_overrides, f"run_name=compare_{name}", f"seed={seed}",
                  f"model.net.backbone.width={width}", f"trainer.max_steps={steps}", "trainer.val_every=0",
                  f"trainer.ckpt_every={steps}", "trainer.images_every=0", "trainer.progress=false"]
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
         cfg = compose("train", overrides=overrides)
-    run_dir = out / "runs" / data
+    run_dir = out / "runs" / name
     t0 = time.perf_counter()
     result = build_trainer(cfg, run_dir).fit()
-    print(f"[{data}] trained {result['step']} steps in {time.perf_counter() - t0:.0f} s; "
+    print(f"[{name}] trained {result['step']} steps in {time.perf_counter() - t0:.0f} s; "
           f"val {result['initial']} -> {result['final']}", flush=True)
-    bundle = out / "bundles" / data
+    bundle = out / "bundles" / name
     _, report = export_checkpoint(result["checkpoint"], bundle)
-    print(f"[{data}] exported {bundle} (parity worst rel {report.worst_rel:.1e})", flush=True)
+    print(f"[{name}] exported {bundle} (parity worst rel {report.worst_rel:.1e})", flush=True)
     return bundle
 
 
@@ -54,8 +60,10 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=400, help="training steps per generator (the demo's 400)")
     parser.add_argument("--width", type=float, default=0.5, help="AlexNet width multiplier")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--num-sequences", type=int, default=8)
-    parser.add_argument("--length", type=int, default=60)
+    parser.add_argument("--bench-seed", type=int, default=1, help="benchmark seed (1: never used while tuning)")
+    parser.add_argument("--num-sequences", type=int, default=12)
+    parser.add_argument("--length", type=int, default=80)
+    parser.add_argument("--only", nargs="+", help="run names to train (default: all of GENERATORS)")
     parser.add_argument("--versions", type=int, nargs="+", default=[1, 2], help="benchmark renderer versions")
     parser.add_argument("--out", type=Path, default=ROOT / "outputs" / "compare_generators")
     args = parser.parse_args()
@@ -65,13 +73,13 @@ def main() -> None:
     from siamtrack.eval.baselines import TemplateMatchingTracker
     from siamtrack.runtime import load_tracker
 
-    bundles = {name: train_and_export(data, args.steps, args.width, args.out, args.seed)
-               for name, data in GENERATORS.items()}
+    bundles = {label: train_and_export(name, overrides, args.steps, args.width, args.out, args.seed)
+               for label, (name, overrides) in GENERATORS.items() if not args.only or name in args.only}
     trackers = {name: (lambda b=b: load_tracker(b)) for name, b in bundles.items()}
     trackers["ncc template matching"] = TemplateMatchingTracker
     table: dict[str, dict[str, float]] = {}
     for version in args.versions:
-        bench = dict(seed=0, num_sequences=args.num_sequences, length=args.length, version=version)
+        bench = dict(seed=args.bench_seed, num_sequences=args.num_sequences, length=args.length, version=version)
         print(f"\nsynthetic benchmark {bench}", flush=True)
         results = evaluate_trackers(trackers, synthetic_benchmark(**bench), progress=False)
         print_table(results)
@@ -81,7 +89,7 @@ def main() -> None:
         print(f"  {bench_name}: " + ", ".join(f"{n} {a:.3f}" for n, a in aucs.items()))
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps({"steps": args.steps, "width": args.width, "seed": args.seed,
-                                                       "auc": table}, indent=2))
+                                                       "bench_seed": args.bench_seed, "auc": table}, indent=2))
     print(f"results in {args.out / 'results.json'}")
 
 

@@ -1,10 +1,11 @@
 """SiamRPN vs SiamFC on synthetic clips with aspect change, at the same training budget.
 
-Trains both families from scratch with the same backbone width, steps, batch and
-optimiser (each with its own data recipe: SiamRPN's wide search-crop shift),
-exports both as parity-checked bundles, and runs the two torch-free runtimes
-over the same synthetic benchmark. Prints mean IoU, success AUC and FPS on the
-sequences tagged ``aspect_change`` and on all of them.
+Trains both families from scratch with the same backbone width, steps, batch,
+data and optimiser schedule (SiamRPN adds its own recipe: the wide search-crop
+shift and a gradient-norm clip), exports both as parity-checked bundles, and
+runs the two torch-free runtimes over the same synthetic benchmark. Prints
+mean IoU, success AUC and FPS on the sequences tagged ``aspect_change`` and on
+all of them.
 
     flock /tmp/siamtrack_heavy.lock python scripts/compare_rpn_siamfc.py --steps 300
 
@@ -90,6 +91,10 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0, help="training seed of both")
     ap.add_argument("--workers", type=int, default=1, help="DataLoader workers")
     ap.add_argument("--rpn-shift", type=float, default=64.0, help="SiamRPN's search-crop shift (pysot: 64)")
+    ap.add_argument("--lr-end", type=float, default=1e-3,
+                    help="final learning rate of both (the default 1e-5 stalls SiamRPN's sparse loss after ~200 steps)")
+    ap.add_argument("--rpn-grad-clip", type=float, default=5.0,
+                    help="SiamRPN's gradient-norm clip (its loss diverged without one at the higher final LR)")
     ap.add_argument("--rpn", action="append", default=[], help="extra Hydra override for SiamRPN only")
     ap.add_argument("--siamfc", action="append", default=[], help="extra Hydra override for SiamFC only")
     ap.add_argument("--bench-seed", type=int, default=0)
@@ -100,8 +105,10 @@ def main() -> None:
     ap.add_argument("--progress", action="store_true", help="tqdm bars")
     args = ap.parse_args()
 
-    fc_bundle, fc_seconds = train_and_export("siamfc", args, args.siamfc)
-    rpn_bundle, rpn_seconds = train_and_export("siamrpn", args, [f"data.train.shift={args.rpn_shift}", *args.rpn])
+    shared = [f"optim.lr_end={args.lr_end}"]
+    fc_bundle, fc_seconds = train_and_export("siamfc", args, [*shared, *args.siamfc])
+    rpn_bundle, rpn_seconds = train_and_export("siamrpn", args, [*shared, f"data.train.shift={args.rpn_shift}",
+                                                                 f"trainer.grad_clip={args.rpn_grad_clip}", *args.rpn])
 
     sequences = synthetic_benchmark(seed=args.bench_seed, num_sequences=args.num_sequences, length=args.length)
     print(f"\nbenchmark: {len(sequences)} clips x {args.length} frames (seed {args.bench_seed}), "

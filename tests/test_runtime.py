@@ -287,16 +287,19 @@ NO_TORCH_CHILD = textwrap.dedent("""
     sys.meta_path.insert(0, BlockTorch())
     import numpy as np
     import siamtrack.runtime
-    import siamtrack.runtime.video
+    import siamtrack.runtime.follow, siamtrack.runtime.kalman, siamtrack.runtime.median_flow
+    import siamtrack.runtime.multi, siamtrack.runtime.steering, siamtrack.runtime.video
+    import siamtrack.cli.track
     from siamtrack.runtime import load_tracker
+    from siamtrack.runtime.classical import FeatureFusionDetector, KernelHOGTracker
 
-    tracker = load_tracker(sys.argv[1], threads=1)
     frames = [np.full((120, 160, 3), 20, np.uint8) for _ in range(4)]
     for t, frame in enumerate(frames):
-        frame[40:60, 50 + 3 * t:70 + 3 * t] = 230
-    tracker.init(frames[0], (50, 40, 20, 20))
-    for frame in frames[1:]:
-        box, score = tracker.update(frame)
+        frame[40:60, 50 + 3 * t:70 + 3 * t] = (40, 60, 230)
+    for tracker in (load_tracker(sys.argv[1], threads=1), KernelHOGTracker(), FeatureFusionDetector()):
+        tracker.init(frames[0], (50, 40, 20, 20))
+        for frame in frames[1:]:
+            box, score = tracker.update(frame)
     assert "torch" not in sys.modules, "torch was imported"
     print("NO_TORCH_OK", box.round(1).tolist())
 """)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -80,3 +81,79 @@ def test_track_cli_missing_setting(clip: dict, tmp_path: Path) -> None:
     proc = _run(f"input={clip['folder']}", "box=[1,1,5,5]", f"output={tmp_path / 'out'}")
     assert proc.returncode != 0
     assert "missing required setting(s) bundle" in proc.stderr
+
+
+# ------------------------------------------------------------ several targets
+def _two_square_clip(n: int) -> tuple[list[np.ndarray], np.ndarray]:
+    """Two bright squares far apart (the toy bundle cannot tell them apart up close)."""
+    frames, boxes = [], []
+    for t in range(n):
+        frame = np.full((240, 320, 3), 20, np.uint8)
+        pair = [(40 + 5 * t, 40 + 3 * t, 30, 30), (230 - 3 * t, 150 + 2 * t, 30, 30)]
+        for x, y, w, h in pair:
+            frame[y:y + h, x:x + w] = 230
+        frames.append(frame)
+        boxes.append(pair)
+    return frames, np.asarray(boxes, dtype=np.float64)
+
+
+def test_track_cli_several_boxes(clip: dict, tmp_path: Path) -> None:
+    frames, truth = _two_square_clip(N_FRAMES)
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for i, frame in enumerate(frames):
+        cv2.imwrite(str(folder / f"{i:03d}.png"), frame)
+    out = tmp_path / "out"
+    boxes = ",".join(f"[{x:g},{y:g},{w:g},{h:g}]" for x, y, w, h in truth[0])
+    proc = _run(f"bundle={clip['bundle']}", f"input={folder}", f"boxes=[{boxes}]", f"output={out}",
+                "threads=1", "show_progress=false", "multi.median_flow=true")
+    assert proc.returncode == 0, proc.stderr
+    assert "tracked 2 targets" in proc.stdout
+    assert not (out / "boxes.txt").exists()
+    for i in range(2):
+        boxes_i = np.loadtxt(out / f"boxes_{i}.txt", delimiter=",", ndmin=2)
+        assert boxes_i.shape == (N_FRAMES, 4)
+        np.testing.assert_allclose(boxes_i[0], truth[0, i])
+        assert iou_xywh(boxes_i[-1], truth[-1, i]) > 0.7, i
+        assert len(np.loadtxt(out / f"scores_{i}.txt", ndmin=1)) == N_FRAMES
+        assert np.loadtxt(out / f"tracked_{i}.txt", ndmin=1).tolist() == [1] * N_FRAMES
+    capture = cv2.VideoCapture(str(out / "tracked.mp4"))
+    assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == N_FRAMES
+    ok, first = capture.read()
+    capture.release()
+    # One colour per target: target 0 green, target 1 red (BGR), both drawn on frame 0.
+    x0, y0 = (int(v) for v in truth[0, 0, :2])
+    x1, y1 = (int(v) for v in truth[0, 1, :2])
+    assert ok and first[y0 + 15, x0, 1] > 150 and first[y0 + 15, x0, 2] < 100
+    assert first[y1 + 15, x1, 2] > 150 and first[y1 + 15, x1, 1] < 100
+
+
+def test_track_cli_one_box_in_a_list_keeps_the_single_format(clip: dict, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    x, y, w, h = clip["boxes"][0]
+    proc = _run(f"bundle={clip['bundle']}", f"input={clip['folder']}", f"boxes=[[{x},{y},{w},{h}]]",
+                f"output={out}", "threads=1", "show_progress=false")
+    assert proc.returncode == 0, proc.stderr
+    assert np.loadtxt(out / "boxes.txt", delimiter=",", ndmin=2).shape == (N_FRAMES, 4)
+    assert not (out / "boxes_0.txt").exists()
+
+
+@pytest.mark.parametrize("overrides, message", [
+    (["boxes=[[1,1,5,5],[1,1,5]]"], r"boxes\[1\] must be 4 numbers"),
+    (["box=[1,1,5,5]", "boxes=[[1,1,5,5]]"], "not both"),
+    ([], "missing required setting box"),
+    (["boxes=[[1,1,5,5],[9,9,5,5]]", "multi.low=0.9"], "low"),
+])
+def test_track_cli_bad_boxes(clip: dict, tmp_path: Path, overrides: list[str], message: str) -> None:
+    proc = _run(f"bundle={clip['bundle']}", f"input={clip['folder']}", *overrides, f"output={tmp_path / 'out'}")
+    assert proc.returncode != 0
+    assert re.search(message, proc.stderr), proc.stderr
+
+
+def test_parse_boxes_forms() -> None:
+    from siamtrack.cli.track import parse_boxes
+    expected = [[1, 2, 3, 4], [5, 6, 7, 8]]
+    for given in ("[[1,2,3,4],[5,6,7,8]]", "1,2,3,4;5,6,7,8", expected):
+        np.testing.assert_allclose(parse_boxes(given), expected)
+    with pytest.raises(ValueError, match=r"boxes must be \[\[x,y,w,h\]"):
+        parse_boxes("[[1,2,3,4],[5,6,x,8]]")

@@ -33,6 +33,7 @@ train:
   noise: {prob: 0.4, strength: 8.0}         # largest sensor-noise std, grey levels
   jpeg: {prob: 0.3, strength: 0.6}          # 1 = JPEG quality down to 15
   grayscale_prob: 0.05
+  simple_style_prob: 0.0        # share of scenes in the first generator's plainer style (render.py)
   exemplar_effects: 0.5         # factor on the image-effect probabilities for the exemplar
   negative_prob: 0.1            # search crop without the target (box placed outside the crop, negative=1)
   negative_distractor_prob: 0.6 # a negative's crop centred on a look-alike

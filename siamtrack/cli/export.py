@@ -8,15 +8,23 @@ from omegaconf import DictConfig, OmegaConf
 
 from siamtrack.cli._hydra import run_hydra
 from siamtrack.export.bundle_from_checkpoint import export_checkpoint
+from siamtrack.export.quantize import QuantizeConfig
 
 
 def _export(cfg: DictConfig) -> None:
     if not cfg.checkpoint:
         raise SystemExit("usage: siamtrack-export checkpoint=<runs/.../step_XXXXXXXX.pt> output=exported/<name>")
     overrides = OmegaConf.to_container(cfg.tracker, resolve=True) if cfg.tracker else {}
+    quant = OmegaConf.to_container(cfg.quantize_options, resolve=True) if cfg.quantize_options else {}
     meta, report = export_checkpoint(cfg.checkpoint, cfg.output, search_size=cfg.search_size,
-                                     tracker_overrides=overrides, opset=cfg.opset, tolerance=cfg.tolerance)
+                                     tracker_overrides=overrides, opset=cfg.opset, tolerance=cfg.tolerance,
+                                     quantize=cfg.quantize, quantize_config=QuantizeConfig(**quant))
     print(report)
+    if meta["precision"] == "int8":
+        agree = meta["quantization"]["fp32_agreement"]
+        print(f"int8 (QDQ, per-channel weights, {meta['quantization']['calibration_pairs']} calibration pairs): "
+              f"response correlation with fp32 {agree['correlation_mean']:.4f} (min {agree['correlation_min']:.4f}), "
+              f"peak {agree['peak_distance_cells_mean']:.2f} cells apart on {agree['pairs']} held-out pairs")
     print(f"wrote bundle {Path(cfg.output).resolve()} ({meta['family']}, response "
           f"{meta['geometry']['response_size']}x{meta['geometry']['response_size']})")
 

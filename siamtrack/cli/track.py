@@ -1,14 +1,23 @@
-"""``siamtrack-track``: track one target through a video with an exported bundle.
+"""``siamtrack-track``: track one or several targets through a video with an exported bundle.
 
 ::
 
     siamtrack-track bundle=exported/<name> input=clip.mp4 box=[x,y,w,h] output=out/
+    siamtrack-track bundle=exported/<name> input=clip.mp4 boxes=[[x,y,w,h],[x,y,w,h]] output=out/
 
-writes into ``output``:
+With one target (``box=``, or ``boxes=`` holding one box) the bundle's tracker
+runs alone and ``output`` gets:
 
 - ``boxes.txt``: one ``x,y,w,h`` line per frame (frame 0 = the given box), OTB style, ``%.2f``;
 - ``scores.txt``: one score per frame (frame 0: ``nan``, nothing was searched);
 - ``tracked.mp4``: the frames with the boxes drawn (codec ``mp4v``).
+
+With several, :class:`~siamtrack.runtime.multi.MultiTargetController` runs
+one tracker per target (sharing one onnxruntime session pair) with the
+``multi:`` settings, and ``output`` gets, per target ``i`` (0-based, in the
+order of ``boxes``): ``boxes_<i>.txt``, ``scores_<i>.txt`` (same formats) and
+``tracked_<i>.txt`` (1 tracked / 0 lost per frame; a lost target's box is its
+Kalman prediction), plus one ``tracked.mp4`` with one colour per target.
 
 Only the tracking calls (``init``/``update``) are timed for the reported FPS:
 decoding, drawing and video writing are left out. This module imports the
@@ -28,10 +37,15 @@ from tqdm import tqdm
 
 from siamtrack.cli._hydra import run_hydra
 from siamtrack.geometry import validate_box
-from siamtrack.runtime import Tracker, load_tracker
-from siamtrack.runtime.video import FrameReader, VideoSink, draw_box
+from siamtrack.runtime import OrtBackend, Tracker, load_bundle_meta, load_tracker, tracker_from_backend
+from siamtrack.runtime.multi import MultiTargetConfig, MultiTargetController, validate_boxes
+from siamtrack.runtime.video import FrameReader, VideoSink, draw_box, target_colour
 
-__all__ = ["TrackResult", "parse_box", "track_frames", "write_results", "main"]
+__all__ = ["MultiTrackResult", "TrackResult", "parse_box", "parse_boxes", "track_frames", "track_multi",
+           "write_multi_results", "write_results", "main"]
+
+_USAGE = ("usage: siamtrack-track bundle=exported/<name> input=<video|folder> box=[x,y,w,h] output=<dir> "
+          "(or boxes=[[x,y,w,h],[x,y,w,h]] for several targets)")
 
 
 @dataclass
@@ -67,6 +81,35 @@ def parse_box(box) -> np.ndarray:
         except ValueError as err:
             raise ValueError(f"box must be x,y,w,h numbers, got {box!r}") from err
     return validate_box(list(box), "box")
+
+
+def parse_boxes(boxes) -> np.ndarray:
+    """``[[x, y, w, h], ...]`` from a nested list/ListConfig or a string.
+
+    Strings may be ``"[[x,y,w,h],[x,y,w,h]]"`` or ``"x,y,w,h;x,y,w,h"``.
+
+    Returns:
+        ``[K, 4]`` float64.
+
+    Raises:
+        ValueError: for an empty list, an entry that is not four numbers
+            (named, e.g. ``boxes[1]``) or a box with non-positive size.
+    """
+    if isinstance(boxes, str):
+        text = boxes.strip()
+        if text.startswith("[["):
+            parts = [p for p in text[2:].rstrip("]").split("],") if p.strip()]
+        else:
+            parts = [p for p in text.split(";") if p.strip()]
+        if not parts:
+            raise ValueError(f"boxes is empty: {boxes!r}; give boxes=[[x,y,w,h],[x,y,w,h]]")
+        try:
+            boxes = [parse_box(p) for p in parts]
+        except ValueError as err:
+            raise ValueError(f"boxes must be [[x,y,w,h],[x,y,w,h],...], got {text!r}: {err}") from err
+    elif isinstance(boxes, (int, float)):
+        raise ValueError(f"boxes must be a list of [x, y, w, h] boxes, got {boxes!r}")
+    return validate_boxes(list(boxes) if not isinstance(boxes, np.ndarray) else boxes)
 
 
 def track_frames(tracker: Tracker, frames: Iterable[np.ndarray], box, on_frame=None) -> TrackResult:
@@ -110,17 +153,133 @@ def write_results(result: TrackResult, output: Path) -> None:
     np.savetxt(output / "scores.txt", result.scores, fmt="%.6f")
 
 
+@dataclass
+class MultiTrackResult:
+    """Output of :func:`track_multi`.
+
+    Attributes:
+        boxes: ``[T, K, 4]`` float64 ``(x, y, w, h)`` per frame and target; row 0 the initial boxes.
+        scores: ``[T, K]`` raw scores; ``nan`` for frame 0.
+        tracked: ``[T, K]`` bool, tracked (``True``) or lost.
+        seconds: Time spent inside the controller's ``init``/``update``.
+    """
+
+    boxes: np.ndarray
+    scores: np.ndarray
+    tracked: np.ndarray
+    seconds: float = 0.0
+
+    @property
+    def fps(self) -> float:
+        """Frames per second of tracking time (all targets together, init included)."""
+        return len(self.boxes) / self.seconds if self.seconds > 0 else float("inf")
+
+
+def track_multi(controller: MultiTargetController, frames: Iterable[np.ndarray], boxes,
+                on_frame=None) -> MultiTrackResult:
+    """Run ``controller`` over ``frames``, starting from ``boxes`` on the first frame.
+
+    Args:
+        controller: A :class:`~siamtrack.runtime.multi.MultiTargetController`.
+        frames: Iterable of ``[H, W, 3]`` uint8 BGR frames.
+        boxes: ``K`` initial ``(x, y, w, h)``.
+        on_frame: Optional ``callback(index, frame, states)`` after each frame,
+            ``states`` the controller's :class:`~siamtrack.runtime.multi.TargetState` list.
+
+    Returns:
+        :class:`MultiTrackResult`.
+
+    Raises:
+        ValueError: if ``frames`` is empty.
+    """
+    boxes_out, scores, tracked = [], [], []
+    seconds = 0.0
+    for index, frame in enumerate(frames):
+        start = time.perf_counter()
+        states = controller.init(frame, boxes) if index == 0 else controller.update(frame)
+        seconds += time.perf_counter() - start
+        boxes_out.append(np.stack([s.box for s in states]))
+        scores.append([s.score for s in states])
+        tracked.append([s.tracked for s in states])
+        if on_frame is not None:
+            on_frame(index, frame, states)
+    if not boxes_out:
+        raise ValueError("no frames to track")
+    return MultiTrackResult(np.stack(boxes_out), np.asarray(scores, dtype=np.float64),
+                            np.asarray(tracked, dtype=bool), seconds)
+
+
+def write_multi_results(result: MultiTrackResult, output: Path) -> None:
+    """Write ``boxes_<i>.txt``, ``scores_<i>.txt`` and ``tracked_<i>.txt`` per target into ``output``."""
+    for i in range(result.boxes.shape[1]):
+        np.savetxt(output / f"boxes_{i}.txt", result.boxes[:, i], fmt="%.2f", delimiter=",")
+        np.savetxt(output / f"scores_{i}.txt", result.scores[:, i], fmt="%.6f")
+        np.savetxt(output / f"tracked_{i}.txt", result.tracked[:, i].astype(int), fmt="%d")
+
+
+def _initial_boxes(cfg) -> np.ndarray:
+    """``[K, 4]`` from exactly one of ``box=`` / ``boxes=``."""
+    box, boxes = cfg.get("box"), cfg.get("boxes")
+    if box is not None and boxes is not None:
+        raise ValueError("give either box=[x,y,w,h] (one target) or boxes=[[x,y,w,h],...] (several), not both")
+    if box is None and boxes is None:
+        raise ValueError(f"missing required setting box (or boxes); {_USAGE}")
+    return parse_box(box)[None] if box is not None else parse_boxes(boxes)
+
+
+def _multi_config(cfg, meta: dict) -> MultiTargetConfig:
+    """``cfg.multi`` as a :class:`MultiTargetConfig`; ``confidence: auto`` picks by head type."""
+    values = OmegaConf.to_container(cfg.multi, resolve=True) if cfg.get("multi") is not None else {}
+    if values.get("confidence", "auto") == "auto":
+        # SiamRPN scores are probabilities; score maps are unbounded, so compare them with the start.
+        values["confidence"] = "raw" if meta.get("head", {}).get("type") == "rpn" else "relative"
+    return MultiTargetConfig.from_mapping(values)
+
+
+def _track_many(cfg, boxes: np.ndarray, reader: FrameReader, output: Path, providers) -> MultiTrackResult:
+    """Several targets: one tracker each on a shared backend, driven by the controller."""
+    meta = load_bundle_meta(cfg.bundle)
+    config = _multi_config(cfg, meta)  # settings errors before the sessions load
+    backend = OrtBackend(cfg.bundle, meta, providers=providers, threads=cfg.threads)
+    controller = MultiTargetController(lambda: tracker_from_backend(backend, meta), config)
+    progress = tqdm(total=len(reader) or None, unit="frame", disable=not cfg.show_progress)
+    with VideoSink(output / "tracked.mp4", fps=reader.fps) as sink:
+        def on_frame(index: int, frame: np.ndarray, states) -> None:
+            canvas = frame.copy()
+            for state in states:
+                if index == 0:
+                    label = f"{state.index}: init"
+                else:
+                    label = f"{state.index}: {state.score:.3f}" + ("" if state.tracked else " lost")
+                # Lost targets get a thin box at their prediction, so one can see where they are expected.
+                draw_box(canvas, state.box, colour=target_colour(state.index), thickness=2 if state.tracked else 1,
+                         label=label)
+            sink.write(canvas)
+            progress.update(1)
+
+        try:
+            result = track_multi(controller, reader, boxes, on_frame)
+        finally:
+            progress.close()
+    write_multi_results(result, output)
+    return result
+
+
 def _track(cfg) -> None:
     """Hydra task: see the module docstring."""
     missing = sorted(OmegaConf.missing_keys(cfg))
     if missing:
-        raise ValueError(f"missing required setting(s) {', '.join(missing)}; usage: siamtrack-track "
-                         "bundle=exported/<name> input=<video|folder> box=[x,y,w,h] output=<dir>")
-    box = parse_box(cfg.box)
+        raise ValueError(f"missing required setting(s) {', '.join(missing)}; {_USAGE}")
+    boxes = _initial_boxes(cfg)
     reader = FrameReader(cfg.input)
     output = Path(cfg.output)
     output.mkdir(parents=True, exist_ok=True)
     providers = list(cfg.providers) if cfg.get("providers") else None
+    if len(boxes) > 1:
+        result = _track_many(cfg, boxes, reader, output, providers)
+        print(f"tracked {len(boxes)} targets over {len(result.boxes)} frames at {result.fps:.1f} FPS "
+              f"(tracking time only); results in {output}")
+        return
     tracker = load_tracker(cfg.bundle, providers=providers, threads=cfg.threads)
 
     progress = tqdm(total=len(reader) or None, unit="frame", disable=not cfg.show_progress)
@@ -131,7 +290,7 @@ def _track(cfg) -> None:
             progress.update(1)
 
         try:
-            result = track_frames(tracker, reader, box, on_frame)
+            result = track_frames(tracker, reader, boxes[0], on_frame)
         finally:
             progress.close()
     write_results(result, output)

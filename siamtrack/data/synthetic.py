@@ -8,7 +8,9 @@ distractors (the target's texture family) move around it. The crops then pass
 through the shared augmentation path (:func:`siamtrack.data.augment.crop_pair`:
 shift/stretch jitter, illumination, blur, sensor noise, JPEG, greyscale). A
 fraction of pairs are *negatives*: the target is absent from the search frame
-and the crop is centred on a distractor or on background.
+and the crop is centred on a distractor or on background. Optionally a share
+of scenes (``simple_style_prob``) is drawn in the first generator's plainer
+style (:mod:`siamtrack.data.render`), with the same effects.
 
 Item ``i`` of a dataset is a pure function of ``(seed, i)``: its random
 generator is seeded with ``(seed, i)`` and the texture bank is a pure function
@@ -29,7 +31,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from siamtrack.data import scene
+from siamtrack.data import render, scene
 from siamtrack.data.augment import Effect, crop_pair, log_uniform, normalise_options
 from siamtrack.data.render import paste, sprite_matrix
 
@@ -71,6 +73,13 @@ class PairConfig:
         noise: Sensor noise; strength: largest std in grey levels.
         jpeg: JPEG artefacts; strength in [0, 1]: 1 = quality down to 15.
         grayscale_prob: Chance that both crops are grey.
+        simple_style_prob: Chance that a pair's scene is drawn in the first
+            generator's plainer style (:mod:`siamtrack.data.render`: smoother
+            backgrounds, fewer texture families, no shading) instead of the
+            rich one (:mod:`siamtrack.data.scene`); every between-frame effect
+            and image degradation still applies. Mixing both widens the
+            appearance distribution the network sees. Off by default: at the
+            demo budget it did not help (``scripts/compare_generators.py``).
         exemplar_effects: Factor on the image-effect probabilities for the exemplar crop.
         negative_prob: Chance of a negative pair (target absent from the search crop).
         negative_distractor_prob: Chance that a negative's crop is centred on a distractor.
@@ -99,6 +108,7 @@ class PairConfig:
     noise: Effect = _fx(0.4, 8.0)
     jpeg: Effect = _fx(0.3, 0.6)
     grayscale_prob: float = 0.05
+    simple_style_prob: float = 0.0
     exemplar_effects: float = 0.5
     negative_prob: float = 0.1
     negative_distractor_prob: float = 0.6
@@ -120,22 +130,40 @@ def render_frames(rng: np.random.Generator, cfg: PairConfig) -> dict:
     """
     fh, fw = cfg.frame_size
     bank = cfg.bank_seed
+    # Draw only when enabled, so simple_style_prob=0 keeps the stream of earlier versions bit for bit.
+    simple = cfg.simple_style_prob > 0 and bool(rng.random() < cfg.simple_style_prob)
     cam_std = cfg.camera.strength if cfg.camera.fires(rng) else 0.0
     margin = int(4 * cfg.camera.strength) + 8
-    scene_img = scene.background(rng, fh + 2 * margin, fw + 2 * margin,
-                                 int(rng.integers(cfg.clutter[0], cfg.clutter[1], endpoint=True)), bank)
+    clutter = int(rng.integers(cfg.clutter[0], cfg.clutter[1], endpoint=True))
+    if simple:
+        scene_img = render.background(rng, fh + 2 * margin, fw + 2 * margin, clutter)
+    else:
+        scene_img = scene.background(rng, fh + 2 * margin, fw + 2 * margin, clutter, bank)
     size = log_uniform(rng, *cfg.target_size)
     aspect = log_uniform(rng, *cfg.aspect_range)
     w0, h0 = size * math.sqrt(aspect), size / math.sqrt(aspect)
-    tex = scene.random_texture(rng, bank_seed=bank)
-    shape = scene.SHAPE_KINDS[rng.integers(len(scene.SHAPE_KINDS))]
-    target = scene.make_sprite(rng, w0, h0, tex, shape, bank)
+    if simple:
+        target = render.random_sprite(rng, w0, h0)
+    else:
+        tex = scene.random_texture(rng, bank_seed=bank)
+        shape = scene.SHAPE_KINDS[rng.integers(len(scene.SHAPE_KINDS))]
+        target = scene.make_sprite(rng, w0, h0, tex, shape, bank)
     c1 = np.array([rng.uniform(0.2, 0.8) * fw, rng.uniform(0.2, 0.8) * fh])
 
-    def look_alike() -> scene.Sprite:
-        return scene.make_sprite(rng, w0 * rng.uniform(0.75, 1.3), h0 * rng.uniform(0.75, 1.3),
-                                 scene.related_texture(rng, tex, bank),
+    def look_alike() -> render.Sprite:
+        w, h = w0 * rng.uniform(0.75, 1.3), h0 * rng.uniform(0.75, 1.3)
+        if simple:  # the first renderer's look-alikes: same texture family
+            return render.random_sprite(rng, w, h, target.texture_kind)
+        return scene.make_sprite(rng, w, h, scene.related_texture(rng, tex, bank),
                                  shape if rng.random() < 0.5 else None, bank)
+
+    def occluder_sprite(related: bool) -> render.Sprite:
+        """Any object, or one of the target's texture family when ``related``, up to 1.2 target sizes."""
+        if simple:
+            kind = target.texture_kind if related else None
+            return render.random_sprite(rng, size * rng.uniform(0.5, 1.2), size * rng.uniform(0.5, 1.2), kind)
+        spec = scene.related_texture(rng, tex, bank) if related else None  # drawn first: the stream's order
+        return scene.make_sprite(rng, size * rng.uniform(0.5, 1.2), size * rng.uniform(0.5, 1.2), spec, None, bank)
 
     distractors = []  # (sprite, position in frame 1, motion to frame 2, angle)
     if cfg.distractors.fires(rng):
@@ -159,9 +187,7 @@ def render_frames(rng: np.random.Generator, cfg: PairConfig) -> dict:
     decoy = look_alike() if negative and rng.random() < cfg.negative_distractor_prob else None
     occluder = None
     if not negative and cfg.occlusion.fires(rng):
-        occ_spec = scene.related_texture(rng, tex, bank) if rng.random() < 0.3 else None
-        occluder = scene.make_sprite(rng, size * rng.uniform(0.5, 1.2), size * rng.uniform(0.5, 1.2), occ_spec,
-                                     None, bank)
+        occluder = occluder_sprite(rng.random() < 0.3)
         # Place it so it covers up to `strength` of the target: centre at (1 − cover) target radii away.
         cover = rng.uniform(0.1, 1.0) * cfg.occlusion.strength
         ang = rng.uniform(0, 2 * math.pi)

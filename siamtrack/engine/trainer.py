@@ -174,9 +174,10 @@ class Trainer:
         if val_set is None or len(val_set) == 0:
             return []
         loader = DataLoader(val_set, batch_size=self.cfg.batch_size, shuffle=False, num_workers=0)
-        return [self._to_device(b) for b in loader]
+        return [self.to_device(b) for b in loader]
 
-    def _to_device(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    def to_device(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """A collated batch on the training device, images in the configured memory format."""
         out = {}
         for k, v in batch.items():
             v = v.to(self.device, non_blocking=True)
@@ -346,6 +347,17 @@ class Trainer:
             return {"skipped": 1.0}, consecutive_bad
         return stats, 0
 
+    def train_step(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
+        """One optimisation step on a :meth:`to_device` batch, outside :meth:`fit`.
+
+        What ``siamtrack-bench`` times: the task's forward, backward and
+        optimiser step at the configured precision and memory format; no
+        logging, no schedule step, no non-finite policy, ``self.step`` unchanged.
+        """
+        for module in self.modules.values():
+            module.train()
+        return self.task.train_step(batch, self.optimizers, self.autocast, self._backward, self.step)
+
     # ------------------------------------------------------------------- loop
     def fit(self) -> dict[str, Any]:
         """Train to ``max_steps`` and return the validation metrics before and after.
@@ -394,7 +406,7 @@ class Trainer:
         cfg = self.cfg
         rate, last, consecutive_bad = None, time.perf_counter(), 0
         for batch in loader:
-            stats, consecutive_bad = self._train_one(self._to_device(batch), consecutive_bad)
+            stats, consecutive_bad = self._train_one(self.to_device(batch), consecutive_bad)
             for sched in self.schedulers.values():
                 sched.step()
             self.step += 1

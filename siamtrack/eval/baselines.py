@@ -5,6 +5,11 @@ All follow the tracker protocol of :mod:`siamtrack.runtime`:
 
 * ``static``: stays at the initial box (the floor);
 * ``ncc``: normalised cross-correlation template matching (``cv2.matchTemplate``);
+* ``kernel_hog``: a kernelised correlation filter on HOG features with a scale
+  pyramid (:class:`siamtrack.runtime.classical.KernelHOGTracker`);
+* ``feature_fusion``: HSV segmentation + Hu-moment shape, hue-value histogram
+  and Kalman motion features with a tracking state machine
+  (:class:`siamtrack.runtime.classical.FeatureFusionDetector`; score 0 = no target);
 * OpenCV's built-in trackers that need no downloaded model (MIL, and KCF /
   CSRT / MOSSE / Boosting / MedianFlow / TLD where the installed OpenCV build
   has them, e.g. ``opencv-contrib``): names ``mil``, ``kcf``, ``csrt`` ...;
@@ -22,35 +27,15 @@ import cv2
 import numpy as np
 
 from siamtrack.geometry import box_center, validate_box
+# Shared with the classical runtime trackers; the underscored names are kept for this module's callers.
+from siamtrack.runtime.classical._image import patch as _patch
+from siamtrack.runtime.classical._image import subpixel_offset as _subpixel_offset
+from siamtrack.runtime.classical._image import to_gray as _to_gray
+from siamtrack.runtime.classical.feature_fusion import FeatureFusionDetector
+from siamtrack.runtime.classical.kernel_hog import KernelHOGTracker
 
 __all__ = ["StaticTracker", "TemplateMatchingTracker", "OpenCVTracker", "OPENCV_TRACKERS",
            "available_opencv_trackers", "available_baselines", "BASELINES", "make_baseline"]
-
-
-def _to_gray(frame: np.ndarray) -> np.ndarray:
-    """``[H, W, 3]`` BGR or ``[H, W]`` uint8 frame → ``[H, W]`` uint8 grey."""
-    frame = np.asarray(frame)
-    if frame.dtype != np.uint8 or frame.ndim not in (2, 3) or (frame.ndim == 3 and frame.shape[2] != 3):
-        raise ValueError(f"frame must be [H, W, 3] (BGR) or [H, W] uint8, got {frame.shape} {frame.dtype}")
-    return frame if frame.ndim == 2 else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-
-
-def _patch(gray: np.ndarray, center: np.ndarray, width: int, height: int) -> np.ndarray:
-    """``[height, width]`` patch centred at a continuous-coordinate ``center``.
-
-    ``cv2.getRectSubPix`` puts pixel centres at integers while siamtrack puts
-    them at ``i + 0.5``, hence the half-pixel shift. Outside the frame it
-    replicates the border.
-    """
-    return cv2.getRectSubPix(gray, (width, height), (float(center[0]) - 0.5, float(center[1]) - 0.5))
-
-
-def _subpixel_offset(left: float, mid: float, right: float) -> float:
-    """Vertex of the parabola through three samples, relative to the middle one."""
-    denom = left - 2.0 * mid + right
-    if not np.isfinite(denom) or denom >= 0:  # not a strict maximum: keep the integer peak
-        return 0.0
-    return float(np.clip(0.5 * (left - right) / denom, -0.5, 0.5))
 
 
 class StaticTracker:
@@ -247,13 +232,20 @@ class OpenCVTracker:
 BASELINES: dict[str, Callable[..., object]] = {
     "ncc": TemplateMatchingTracker,
     "static": StaticTracker,
+    "kernel_hog": KernelHOGTracker,
+    "feature_fusion": FeatureFusionDetector,
     **{name: functools.partial(OpenCVTracker, name) for name in OPENCV_TRACKERS},
 }
 
 
+#: Baselines implemented here or in :mod:`siamtrack.runtime.classical` (always available).
+_OWN_BASELINES = ("ncc", "static", "kernel_hog", "feature_fusion")
+
+
 def available_baselines() -> list[str]:
-    """Baseline names usable with this OpenCV build: ``ncc``, ``static`` and the available OpenCV ones."""
-    return ["ncc", "static", *available_opencv_trackers()]
+    """Baseline names usable with this OpenCV build: ours (``ncc``, ``static``, ``kernel_hog``, ...) and the
+    available OpenCV ones."""
+    return [*_OWN_BASELINES, *available_opencv_trackers()]
 
 
 def make_baseline(name: str, **kwargs) -> object:

@@ -11,6 +11,8 @@ from siamtrack.data.synthetic import PairConfig, render_pair
 from siamtrack.export.model_io import load_model
 from siamtrack.export.onnx_export import DEFAULT_OPSET, ExportSpec, export_bundle
 from siamtrack.export.parity import ParityReport
+from siamtrack.export.quantize import QuantizeConfig, quantize_bundle
+from siamtrack.runtime.bundle import sha256_file
 
 
 def spec_from_config(config: dict[str, Any], search_size: int | None = None,
@@ -43,8 +45,26 @@ def synthetic_pair(spec: ExportSpec, seed: int = 12345) -> tuple[np.ndarray, np.
 
 def export_checkpoint(checkpoint: str | Path, output: str | Path, search_size: int | None = None,
                       tracker_overrides: dict[str, Any] | None = None, opset: int = DEFAULT_OPSET,
-                      tolerance: float = 1e-4) -> tuple[dict[str, Any], ParityReport]:
-    """Load a checkpoint, export its network as a bundle and check parity."""
+                      tolerance: float = 1e-4, quantize: str | None = None,
+                      quantize_config: QuantizeConfig | None = None) -> tuple[dict[str, Any], ParityReport]:
+    """Load a checkpoint, export its network as a bundle and check parity.
+
+    Args:
+        quantize: ``None``/``"fp32"`` keeps the fp32 graphs; ``"int8"`` then
+            rewrites them with static QDQ quantization
+            (:func:`siamtrack.export.quantize.quantize_bundle`), after the fp32
+            parity check passed.
+        quantize_config: Calibration settings for ``quantize="int8"``.
+
+    Returns:
+        ``(bundle.json content, fp32 parity report)``.
+    """
+    if quantize not in (None, "fp32", "int8"):
+        raise ValueError(f"quantize must be null, 'fp32' or 'int8', got {quantize!r}")
     model, config = load_model(checkpoint)
     spec = spec_from_config(config, search_size, tracker_overrides, opset, tolerance)
-    return export_bundle(model, spec, output, real_pair=synthetic_pair(spec))
+    source = {"checkpoint": str(Path(checkpoint).resolve()), "checkpoint_sha256": sha256_file(checkpoint)}
+    meta, report = export_bundle(model, spec, output, real_pair=synthetic_pair(spec), source=source)
+    if quantize == "int8":
+        meta = quantize_bundle(output, output, quantize_config)
+    return meta, report

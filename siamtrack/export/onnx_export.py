@@ -214,7 +214,8 @@ def build_meta(model: nn.Module, spec: ExportSpec, sig: GraphSignature) -> dict[
 
 
 def export_bundle(model: nn.Module, spec: ExportSpec, output: str | Path,
-                  real_pair: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[dict[str, Any], ParityReport]:
+                  real_pair: tuple[np.ndarray, np.ndarray] | None = None,
+                  source: dict[str, Any] | None = None) -> tuple[dict[str, Any], ParityReport]:
     """Export ``model`` as a bundle folder and verify it against PyTorch.
 
     Args:
@@ -224,6 +225,9 @@ def export_bundle(model: nn.Module, spec: ExportSpec, output: str | Path,
         output: Bundle folder (created; existing bundle files are replaced).
         real_pair: Optional ``(exemplar [1,3,Z,Z], search [1,3,S,S])`` float32
             inputs from real data, checked besides random inputs.
+        source: Optional provenance recorded as ``meta["source"]`` (e.g. the
+            checkpoint path and hash; ``siamtrack-bench runtime`` finds the
+            torch model for its eager baseline there).
 
     Returns:
         ``(metadata written to bundle.json, parity report)``.
@@ -250,5 +254,7 @@ def export_bundle(model: nn.Module, spec: ExportSpec, output: str | Path,
     report = check_parity(model, out, meta, spec.tolerance, real_pair)
     meta["files"] = {name: {"path": f"{name}.onnx", "sha256": sha256_file(out / f"{name}.onnx")}
                      for name in ("template", "search")}
+    if source:
+        meta["source"] = dict(source)
     (out / BUNDLE_FILE).write_text(json.dumps(meta, indent=2) + "\n")
     return meta, report

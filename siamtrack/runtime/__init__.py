@@ -11,6 +11,18 @@ Typical use::
     tracker.init(frame0, (x, y, w, h))
     for frame in frames:
         box, score = tracker.update(frame)
+
+Several targets at once (one tracker and Kalman filter each, see
+:mod:`siamtrack.runtime.multi`) and pan/tilt follow control
+(:mod:`siamtrack.runtime.follow`)::
+
+    controller = MultiTargetController(lambda: load_tracker("exported/siamfc_alexnet"))
+    controller.init(frame0, [(x0, y0, w0, h0), (x1, y1, w1, h1)])
+    follower = PanTiltFollower(focal=800.0, image_size=(640, 480))
+    for frame in frames:
+        states = controller.update(frame)
+        if states[0].tracked:
+            command = follower.step_box(states[0].box)  # pan/tilt rates
 """
 
 from __future__ import annotations
@@ -20,7 +32,10 @@ from typing import Sequence
 
 from siamtrack.runtime.backend import Backend, OrtBackend
 from siamtrack.runtime.bundle import FORMAT_VERSION, BundleError, load_bundle_meta, sha256_file
+from siamtrack.runtime.follow import PanTiltFollower, PIController
 from siamtrack.runtime.frames import validate_frame
+from siamtrack.runtime.median_flow import MedianFlow
+from siamtrack.runtime.multi import MultiTargetConfig, MultiTargetController
 from siamtrack.runtime.registry import TRACKERS, Tracker, register_tracker, tracker_from_backend
 from siamtrack.runtime.siamfc import ScoreMapTracker
 
@@ -28,7 +43,12 @@ __all__ = [
     "FORMAT_VERSION",
     "Backend",
     "BundleError",
+    "MedianFlow",
+    "MultiTargetConfig",
+    "MultiTargetController",
     "OrtBackend",
+    "PIController",
+    "PanTiltFollower",
     "ScoreMapTracker",
     "TRACKERS",
     "Tracker",

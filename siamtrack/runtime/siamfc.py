@@ -30,6 +30,11 @@ integer argmax with a parabola, since with an even ``U`` an integer peak
 cannot sit on the geometric centre (a centred symmetric peak ties at 135/136
 and resolves a quarter crop pixel up-left).
 
+Beyond ``init``/``update``, the tracker offers the optional steering methods
+of :mod:`siamtrack.runtime.steering`: :meth:`ScoreMapTracker.set_search_center`
+(search elsewhere next frame) and :meth:`ScoreMapTracker.update_template`
+(blend a new appearance into the template), used by the multi-target controller.
+
 Boxes are ``(x, y, w, h)`` in the continuous coordinates of
 :mod:`siamtrack.geometry` (0-based, no +1).
 """
@@ -46,6 +51,7 @@ from siamtrack.runtime.backend import Backend
 from siamtrack.runtime.bundle import BundleError, require
 from siamtrack.runtime.frames import validate_frame, validate_init
 from siamtrack.runtime.preprocess import InputTransform, mean_colour
+from siamtrack.runtime.steering import TemplateBlending, as_pair
 
 __all__ = ["ScoreMapParams", "ScoreMapTracker", "hann_window", "peak_to_displacement", "find_peak"]
 
@@ -168,7 +174,7 @@ def peak_to_displacement(peak_rc: np.ndarray, upsampled_size: int, total_stride:
     return d_rc[::-1].copy()
 
 
-class ScoreMapTracker:
+class ScoreMapTracker(TemplateBlending):
     """SiamFC-style tracker for any backend whose search graph returns a score map.
 
     Args:
@@ -236,13 +242,47 @@ class ScoreMapTracker:
         self._center = box_center(box)
         self._base_size = box[2:].copy()
         self._scale = 1.0
-        s_z, self._base_s_x = context_sizes(w, h, p.context, p.exemplar_size, p.search_size)
-        crop_square(frame, tuple(self._center), s_z, p.exemplar_size, mean_colour(frame),
+        _, self._base_s_x = context_sizes(w, h, p.context, p.exemplar_size, p.search_size)
+        self._template_outputs = self._template(frame, box)
+
+    def _template(self, frame: np.ndarray, box: np.ndarray) -> dict[str, np.ndarray]:
+        """Template-graph outputs for the exemplar crop around ``box`` of a validated frame."""
+        p = self.params
+        s_z, _ = context_sizes(box[2], box[3], p.context, p.exemplar_size, p.search_size)
+        crop_square(frame, tuple(box_center(box)), s_z, p.exemplar_size, mean_colour(frame),
                     out=self._exemplar_crop)
         self.transform(self._exemplar_crop, out=self._exemplar[0])
-        outputs = self.backend.template(self._exemplar)
-        # Keep our own references: the exemplar buffer is reused at the next init.
-        self._template_outputs = dict(outputs)
+        # Keep our own copies: the exemplar buffer is reused at the next call, and a
+        # backend may hand back views of its own buffers.
+        return {name: np.array(value) for name, value in self.backend.template(self._exemplar).items()}
+
+    # ------------------------------------------------------ steering (optional protocol)
+    def set_search_center(self, center, size=None) -> None:
+        """Make the next :meth:`update` search around ``center`` (and, optionally, at ``size``).
+
+        Part of the optional steering protocol of
+        :class:`~siamtrack.runtime.multi.MultiTargetController`: it moves the
+        search region to a motion model's prediction, or probes several
+        places while the target is lost. Only the search state changes, not
+        the template.
+
+        Args:
+            center: ``(cx, cy)`` image pixels.
+            size: Optional ``(w, h)``; the tracker keeps its initial aspect
+                ratio, so only the scale ``sqrt(w·h / (w0·h0))`` is taken,
+                clamped to ``[min_scale, max_scale]``.
+
+        Raises:
+            RuntimeError: if called before :meth:`init`.
+            ValueError: for a non-finite centre or a non-positive size.
+        """
+        if self._template_outputs is None:
+            raise RuntimeError("call init(frame, box) before set_search_center")
+        self._center = as_pair(center, "search centre")
+        if size is not None:
+            w, h = as_pair(size, "search size", positive=True)
+            scale = np.sqrt(w * h / float(np.prod(self._base_size)))
+            self._scale = float(np.clip(scale, self.params.min_scale, self.params.max_scale))
 
     # ----------------------------------------------------------------- update
     def update(self, frame: np.ndarray) -> tuple[np.ndarray, float]:

@@ -29,6 +29,9 @@ Per frame (:meth:`SiamRPNTracker.track`):
 
 Optionally the same call returns the ``top_k`` best boxes by raw foreground
 probability after greedy NMS (``nms_iou``), for re-detection or alternatives.
+The optional steering methods of :mod:`siamtrack.runtime.steering`
+(:meth:`SiamRPNTracker.set_search_center`, :meth:`SiamRPNTracker.update_template`)
+let the multi-target controller place the search and refresh the template.
 
 Boxes are ``(x, y, w, h)`` in the continuous coordinates of
 :mod:`siamtrack.geometry` (0-based, no +1).
@@ -46,6 +49,7 @@ from siamtrack.runtime.backend import Backend
 from siamtrack.runtime.bundle import BundleError, require
 from siamtrack.runtime.frames import validate_frame, validate_init
 from siamtrack.runtime.preprocess import InputTransform, mean_colour
+from siamtrack.runtime.steering import TemplateBlending, as_pair
 
 __all__ = ["RPNParams", "RPNResult", "SiamRPNTracker", "cosine_window", "decode_deltas", "fg_probability",
            "nms_xywh", "size_penalty"]
@@ -218,7 +222,7 @@ def nms_xywh(boxes: np.ndarray, scores: np.ndarray, iou_threshold: float, top_k:
     return np.asarray(keep, dtype=np.int64)
 
 
-class SiamRPNTracker:
+class SiamRPNTracker(TemplateBlending):
     """SiamRPN tracker for any backend whose search graph returns ``cls`` and ``loc``.
 
     Args:
@@ -271,15 +275,42 @@ class SiamRPNTracker:
                 non-finite values, or a box wholly outside the frame.
         """
         frame, box = validate_init(frame, box)
-        w, h = box[2:]
-        p = self.params
         self._center = box_center(box)
         self._size = box[2:].copy()
-        s_z, _ = context_sizes(w, h, p.context, p.exemplar_size, p.search_size)
-        crop_square(frame, tuple(self._center), s_z, p.exemplar_size, mean_colour(frame), out=self._exemplar_crop)
+        self._template_outputs = self._template(frame, box)
+
+    def _template(self, frame: np.ndarray, box: np.ndarray) -> dict[str, np.ndarray]:
+        """Template-graph outputs for the exemplar crop around ``box`` of a validated frame."""
+        p = self.params
+        s_z, _ = context_sizes(box[2], box[3], p.context, p.exemplar_size, p.search_size)
+        crop_square(frame, tuple(box_center(box)), s_z, p.exemplar_size, mean_colour(frame), out=self._exemplar_crop)
         self.transform(self._exemplar_crop, out=self._exemplar[0])
-        # Keep our own references: the exemplar buffer is reused at the next init.
-        self._template_outputs = dict(self.backend.template(self._exemplar))
+        # Keep our own copies: the exemplar buffer is reused at the next call, and a
+        # backend may hand back views of its own buffers.
+        return {name: np.array(value) for name, value in self.backend.template(self._exemplar).items()}
+
+    def set_search_center(self, center, size=None) -> None:
+        """Make the next :meth:`track` search around ``center`` (and at ``size`` if given).
+
+        Optional steering protocol (:mod:`siamtrack.runtime.steering`) used by
+        :class:`~siamtrack.runtime.multi.MultiTargetController`. Only the
+        search state changes, not the template; the search crop side follows
+        from the size as at init.
+
+        Args:
+            center: ``(cx, cy)`` image pixels.
+            size: Optional ``(w, h)`` image pixels (> 0), the size the size
+                penalty compares proposals with.
+
+        Raises:
+            RuntimeError: if called before :meth:`init`.
+            ValueError: for a non-finite centre or a non-positive size.
+        """
+        if self._template_outputs is None:
+            raise RuntimeError("call init(frame, box) before set_search_center")
+        self._center = as_pair(center, "search centre")
+        if size is not None:
+            self._size = as_pair(size, "search size", positive=True)
 
     def update(self, frame: np.ndarray) -> tuple[np.ndarray, float]:
         """Locate the target in the next frame: ``([4] float64 (x, y, w, h), fg probability)``.

@@ -13,7 +13,8 @@ from typing import Iterator
 import cv2
 import numpy as np
 
-__all__ = ["IMAGE_EXTENSIONS", "FrameReader", "list_image_files", "draw_box", "VideoSink"]
+__all__ = ["IMAGE_EXTENSIONS", "TARGET_COLOURS", "FrameReader", "list_image_files", "draw_box", "target_colour",
+           "VideoSink"]
 
 #: Image suffixes (lower case) recognised in a frame folder.
 IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
@@ -109,6 +110,18 @@ class FrameReader:
                 yield frame
         finally:
             capture.release()
+
+
+#: BGR colours for targets 0, 1, 2, ... (green first, as the single-target output), then repeating.
+TARGET_COLOURS: tuple[tuple[int, int, int], ...] = (
+    (0, 255, 0), (0, 0, 255), (255, 128, 0), (0, 215, 255), (255, 0, 255), (255, 255, 0),
+    (128, 0, 255), (0, 128, 255), (128, 255, 128), (255, 255, 255),
+)
+
+
+def target_colour(index: int) -> tuple[int, int, int]:
+    """BGR colour of target ``index`` (0-based) in :data:`TARGET_COLOURS`, cycling past its end."""
+    return TARGET_COLOURS[int(index) % len(TARGET_COLOURS)]
 
 
 def draw_box(frame: np.ndarray, box, colour: tuple[int, int, int] = (0, 255, 0), thickness: int = 2,

@@ -1,0 +1,149 @@
+"""``siamtrack-bench runtime``: tracking speed of bundles, the torch eager tracker alongside.
+
+Every tracker (one onnxruntime tracker per bundle, plus the runtime's tracking
+code on the source PyTorch model) follows the same synthetic clip at each
+thread count; the trackers run round-robin, clip by clip, for ``rounds`` rounds
+so all see the same machine load. Per frame the ``update`` call is timed: crop,
+inference and post-processing. FLOPs per frame (from
+``torch.utils.flop_counter`` on the search branch with the bundle's scale
+count) against the matrix-product peak measured in the same run give the
+fraction of the compute limit reached.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import torch
+from omegaconf import ListConfig
+from torch.utils.flop_counter import FlopCounterMode
+
+from siamtrack.bench.peak import matmul_peak_gflops, ort_int8_matmul_peak_gflops
+from siamtrack.bench.report import format_table, write_json
+from siamtrack.data.sequences import render_sequence
+from siamtrack.runtime import load_bundle_meta, load_tracker
+
+__all__ = ["frame_latencies", "search_flops_per_frame", "bench_runtime"]
+
+
+def frame_latencies(tracker, seq) -> np.ndarray:
+    """``[T - 1]`` seconds of each ``update`` (crop + inference + post-processing) over ``seq``."""
+    tracker.init(seq.frame(0), seq.boxes[0])
+    out = np.empty(len(seq) - 1)
+    for i in range(1, len(seq)):
+        t = time.perf_counter()
+        tracker.update(seq.frame(i))
+        out[i - 1] = time.perf_counter() - t
+    return out
+
+
+def _crops_per_frame(meta: dict) -> int:
+    return int(meta["tracker"].get("scale_num", 1)) if meta["head"]["type"] == "score_map" else 1
+
+
+def search_flops_per_frame(model: torch.nn.Module, meta: dict) -> float:
+    """FLOPs of the search graph for one frame (``scale_num`` crops for score-map bundles)."""
+    z_side, x_side = meta["geometry"]["exemplar_size"], meta["geometry"]["search_size"]
+    with torch.no_grad():
+        kernels = model.template_branch(torch.zeros(1, 3, z_side, z_side))
+        kernels = kernels if isinstance(kernels, tuple) else (kernels,)
+        counter = FlopCounterMode(display=False)
+        with counter:
+            model.search_branch(torch.zeros(_crops_per_frame(meta), 3, x_side, x_side), *kernels)
+    return float(counter.get_total_flops())
+
+
+def _source_model(meta: dict, checkpoint: str | None):
+    """The bundle's PyTorch model from ``checkpoint`` or the checkpoint recorded at export."""
+    from siamtrack.export.model_io import load_model
+
+    path = checkpoint or meta.get("source", {}).get("checkpoint")
+    if not path or not Path(path).is_file():
+        return None, path
+    model, _ = load_model(path)
+    return model.eval(), path
+
+
+def _profile(bundle: str, seq, threads: int, lines: int = 28) -> str | None:
+    """pyinstrument's call tree of one pass of ``bundle``'s tracker over ``seq`` (top ``lines`` lines)."""
+    try:
+        from pyinstrument import Profiler
+    except ImportError:
+        print("profile=true needs pyinstrument (pip install pyinstrument, or the dev extra)")
+        return None
+    tracker = load_tracker(bundle, threads=threads)
+    profiler = Profiler(interval=0.0005)
+    profiler.start()
+    frame_latencies(tracker, seq)
+    profiler.stop()
+    text = "\n".join(profiler.output_text(unicode=False, color=False, show_all=False).splitlines()[:lines])
+    print(f"\nprofile of {Path(bundle).name} at {threads} thread(s), {len(seq) - 1} frames:\n{text}")
+    return text
+
+
+def bench_runtime(cfg) -> dict[str, Any]:
+    """Time the bundles of ``cfg.cli`` (bundle, checkpoint, threads, frames, rounds, clip_seed, torch, profile, out)."""
+    from siamtrack.export.torch_backend import torch_tracker
+
+    opts = cfg.cli
+    raw = opts.bundle
+    bundles = [str(b) for b in (raw if isinstance(raw, ListConfig) else [raw]) if b]
+    if not bundles:
+        raise SystemExit("usage: siamtrack-bench runtime bundle=exported/<name> (or bundle=[a,b]) "
+                         "[threads=[1,2]] [frames=60] [rounds=3] [checkpoint=<pt>]")
+    metas = {b: load_bundle_meta(b) for b in bundles}
+    first = metas[bundles[0]]
+    model, source = _source_model(first, opts.checkpoint) if opts.torch else (None, None)
+    if opts.torch and model is None:
+        print(f"no torch baseline: checkpoint {source!r} not found (pass checkpoint=<step_*.pt>)")
+    seq = render_sequence(seed=int(opts.clip_seed), index=0, length=int(opts.frames) + 1,
+                          frame_size=tuple(int(v) for v in opts.frame_size))
+    flops = search_flops_per_frame(model, first) if model is not None else None
+    rows = []
+    for threads in [int(t) for t in opts.threads]:
+        torch.set_num_threads(threads)
+        makers: dict[str, Callable[[], Any]] = {
+            f"{Path(b).name} ({metas[b].get('precision', 'fp32')} ort)": (lambda b=b: load_tracker(b, threads=threads))
+            for b in bundles}
+        if model is not None:
+            makers["torch eager (fp32)"] = lambda: torch_tracker(model, first)
+        lat: dict[str, list[np.ndarray]] = {name: [] for name in makers}
+        for _ in range(int(opts.rounds)):
+            for name, make in makers.items():
+                lat[name].append(frame_latencies(make(), seq))
+        peak_fp32 = matmul_peak_gflops(torch.float32)
+        peak_int8 = ort_int8_matmul_peak_gflops(threads)
+        torch_fps = None
+        for name in makers:
+            arr = np.concatenate(lat[name])
+            fps = float(1.0 / arr.mean())
+            int8 = "int8" in name
+            row = {"threads": threads, "tracker": name, "median_ms": 1e3 * float(np.median(arr)),
+                   "p90_ms": 1e3 * float(np.percentile(arr, 90)), "fps": fps,
+                   "peak_gflops": peak_int8 if int8 else peak_fp32}
+            if flops is not None:
+                row["gflops"] = flops * fps / 1e9
+                row["fraction_of_peak"] = row["gflops"] / row["peak_gflops"]
+            if name.startswith("torch"):
+                torch_fps = fps
+            rows.append(row)
+        if torch_fps:
+            for row in rows[-len(makers):]:
+                row["x_torch"] = row["fps"] / torch_fps
+    print(f"clip: {int(opts.frames)} frames {tuple(opts.frame_size)} (seed {opts.clip_seed}), "
+          f"{_crops_per_frame(first)} search crop(s) per frame"
+          + (f", {flops / 1e9:.2f} GFLOP per frame (search graph)" if flops else "")
+          + f", {opts.rounds} rounds round-robin")
+    print(format_table(rows, [("threads", "threads", "d"), ("tracker", "tracker", "s"),
+                              ("median_ms", "median ms", ".1f"), ("p90_ms", "p90 ms", ".1f"), ("fps", "fps", ".1f"),
+                              ("x_torch", "x torch", ".2f"), ("gflops", "GFLOP/s", ".1f"),
+                              ("peak_gflops", "peak", ".0f"), ("fraction_of_peak", "of peak", ".1%")]))
+    print("peak: torch fp32 matmul for fp32 trackers, onnxruntime MatMulInteger (u8 x s8) for int8 ones")
+    profile = _profile(bundles[0], seq, max(int(t) for t in opts.threads)) if opts.profile else None
+    record = {"command": "runtime", "profile": profile, "bundles": bundles, "checkpoint": source, "frames": int(opts.frames),
+              "gflop_per_frame": None if flops is None else flops / 1e9, "rows": rows}
+    write_json(opts.out, record)
+    return record
