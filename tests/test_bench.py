@@ -72,3 +72,14 @@ def test_bench_runtime_times_bundle_and_torch_tracker(tmp_path, subprocess_env):
     for r in record["rows"]:
         assert r["p90_ms"] >= r["median_ms"] > 0 and r["fps"] > 0
     assert "update" in record["profile"]  # the call tree starts at the tracker's update
+
+
+def test_bench_data_prints_generator_and_training_rates(subprocess_env):
+    proc = run("siamtrack.cli.bench", "data", "experiment=tiny", "pairs=4", "steps=1", "rounds=1", env=subprocess_env)
+    lines = {line.split(":")[0]: line for line in proc.stdout.splitlines() if ":" in line}
+    gen = float(lines["generator"].split()[1])
+    train = float(lines["training"].split()[1])
+    ratio = float(lines["ratio"].split()[1].rstrip("x"))
+    workers = 1  # experiment=tiny sets trainer.num_workers=0, counted as one in-process worker
+    assert gen > 0 and train > 0
+    assert ratio == pytest.approx(workers * gen / train, rel=0.02)

@@ -88,7 +88,6 @@ def bench_train(cfg) -> dict[str, Any]:
     dataset = instantiate(cfg.data.train)
     loader = DataLoader(dataset, batch_size=batch_size, shuffle=False, num_workers=0)
     raw_batches = [b for b, _ in zip(loader, range(2))]
-    device = str(cfg.trainer.device)
     with tempfile.TemporaryDirectory() as run_dir:
         first = _trainer(cfg, "fp32", False, run_dir)
         device = first.device.type
@@ -99,7 +98,6 @@ def bench_train(cfg) -> dict[str, Any]:
         for v, t in trainers.items():  # warm-up: allocator, oneDNN primitive caches, first-call overheads
             t.train_step(batches[v][0])
         seconds = dict.fromkeys(variants, 0.0)
-        losses: dict[tuple[str, bool], list[float]] = {v: [] for v in variants}
         peaks = {p: [] for p in {v[0] for v in variants}}
         sync = torch.cuda.synchronize if device == "cuda" else (lambda: None)
         for r in range(rounds):
@@ -108,10 +106,9 @@ def bench_train(cfg) -> dict[str, Any]:
                 sync()
                 t0 = time.perf_counter()
                 for i in range(n):
-                    stats = t.train_step(batches[v][i % len(batches[v])])
+                    t.train_step(batches[v][i % len(batches[v])])
                 sync()
                 seconds[v] += time.perf_counter() - t0
-                losses[v].append(float(stats.get("loss", float("nan"))))
             for p in peaks:
                 peaks[p].append(matmul_peak_gflops(_PEAK_DTYPE[p], device=device))
         curve_steps = int(opts.curve_steps)
