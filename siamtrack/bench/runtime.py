@@ -108,19 +108,24 @@ def bench_runtime(cfg) -> dict[str, Any]:
         makers: dict[str, Callable[[], Any]] = {
             f"{Path(b).name} ({metas[b].get('precision', 'fp32')} ort)": (lambda b=b: load_tracker(b, threads=threads))
             for b in bundles}
+        precision_of = {f"{Path(b).name} ({metas[b].get('precision', 'fp32')} ort)": metas[b].get("precision", "fp32")
+                        for b in bundles}
         if model is not None:
             makers["torch eager (fp32)"] = lambda: torch_tracker(model, first)
+            precision_of["torch eager (fp32)"] = "fp32"
         lat: dict[str, list[np.ndarray]] = {name: [] for name in makers}
         for _ in range(int(opts.rounds)):
             for name, make in makers.items():
                 lat[name].append(frame_latencies(make(), seq))
         peak_fp32 = matmul_peak_gflops(torch.float32)
-        peak_int8 = ort_int8_matmul_peak_gflops(threads)
+        # The int8 ceiling is only needed (and only worth its seconds) when an int8 bundle is timed.
+        any_int8 = "int8" in precision_of.values()
+        peak_int8 = ort_int8_matmul_peak_gflops(threads) if any_int8 else None
         torch_fps = None
         for name in makers:
             arr = np.concatenate(lat[name])
             fps = float(1.0 / arr.mean())
-            int8 = "int8" in name
+            int8 = precision_of[name] == "int8"
             row = {"threads": threads, "tracker": name, "median_ms": 1e3 * float(np.median(arr)),
                    "p90_ms": 1e3 * float(np.percentile(arr, 90)), "fps": fps,
                    "peak_gflops": peak_int8 if int8 else peak_fp32}
