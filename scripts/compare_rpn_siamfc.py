@@ -1,16 +1,25 @@
 """SiamRPN vs SiamFC on synthetic clips with aspect change, at the same training budget.
 
-Trains both families from scratch with the same backbone width, steps, batch,
-data and optimiser schedule (SiamRPN adds its own recipe: the wide search-crop
-shift and a gradient-norm clip), exports both as parity-checked bundles, and
-runs the two torch-free runtimes over the same synthetic benchmark. Prints
-mean IoU, success AUC and FPS on the sequences tagged ``aspect_change`` and on
-all of them.
+Trains both families with the same backbone width, steps, batch and optimiser
+schedule, exports both as parity-checked bundles, and runs the two torch-free
+runtimes over the same synthetic benchmark. Prints mean IoU, success AUC and
+FPS on the sequences tagged ``aspect_change`` and on all of them.
 
-    flock /tmp/siamtrack_heavy.lock python scripts/compare_rpn_siamfc.py --steps 300
+SiamRPN trains with its recipe, ``experiment=siamrpn`` (the wide search-crop
+shift, stronger scale and aspect changes between the frames so the regression
+sees sizes to learn, all anchors labelled, a gradient-norm clip); SiamFC with
+the data defaults. Both end their learning rate at ``--lr-end``.
+
+With ``--pretrain-steps P`` both start from one shared SiamFC stage of ``P``
+steps — the stand-in for the ImageNet backbone SiamRPN is always trained on,
+which cannot be downloaded here: SiamFC continues from all of its weights,
+SiamRPN from its backbone (``trainer.init_from``), each for ``--steps`` more,
+so both have spent ``P + steps`` steps.
+
+    flock /tmp/siamtrack_heavy.lock python scripts/compare_rpn_siamfc.py --steps 300 [--pretrain-steps 300]
 
 On the project's 2-core AVX2 CPU a half-width AlexNet trains at about 10 pairs/s
-in fp32, so 300 steps of batch 8 take about 4 minutes per family.
+in fp32, so 300 steps of batch 8 take about 4 to 5 minutes per family.
 """
 
 from __future__ import annotations
@@ -21,42 +30,77 @@ import time
 from pathlib import Path
 
 import numpy as np
+import torch
 from hydra import compose, initialize_config_dir
 
 from siamtrack.cli._hydra import CONFIG_DIR
 from siamtrack.cli.train import build_trainer
 from siamtrack.data.sequences import synthetic_benchmark
+from siamtrack.data.synthetic import SyntheticPairs
 from siamtrack.eval import evaluate_trackers
 from siamtrack.eval.metrics import aggregate
 from siamtrack.export.bundle_from_checkpoint import export_checkpoint
+from siamtrack.export.model_io import load_model
 from siamtrack.runtime import load_tracker
+from siamtrack.targets.anchors import AssignConfig, assign_targets, box_seeds
 
 ROOT = Path(__file__).resolve().parents[1]
 ATTRIBUTE = "aspect_change"
 
 
-def train_and_export(family: str, args: argparse.Namespace, extra: list[str]) -> tuple[Path, float]:
-    """Train ``family`` for ``args.steps`` and export it; returns ``(bundle dir, training seconds)``."""
-    run_dir = args.out / "runs" / family
+def train(family: str, name: str, steps: int, args: argparse.Namespace, extra: list[str]) -> tuple[str, float]:
+    """Train ``family`` (``siamrpn``: ``experiment=siamrpn``) for ``steps``; returns ``(checkpoint, seconds)``."""
     overrides = [
-        f"model={family}", f"run_name=compare_{family}", f"seed={args.seed}",
+        "experiment=siamrpn" if family == "siamrpn" else f"model={family}", f"run_name=compare_{name}", f"seed={args.seed}",
         f"model.net.backbone.width={args.width}",
-        f"trainer.max_steps={args.steps}", f"trainer.batch_size={args.batch_size}",
+        f"trainer.max_steps={steps}", f"trainer.batch_size={args.batch_size}",
         "trainer.precision=fp32", "trainer.channels_last=true", f"trainer.num_workers={args.workers}",
-        f"trainer.val_every={args.steps}", f"trainer.ckpt_every={args.steps}", "trainer.images_every=0",
+        f"trainer.val_every={steps}", f"trainer.ckpt_every={steps}", "trainer.images_every=0",
         "trainer.device=cpu", f"trainer.progress={str(args.progress).lower()}", *extra,
     ]
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
         cfg = compose("train", overrides=overrides)
-    print(f"\n== {family}: {' '.join(overrides)}", flush=True)
+    print(f"\n== {name}: {' '.join(overrides)}", flush=True)
     start = time.perf_counter()
-    result = build_trainer(cfg, str(run_dir)).fit()
+    result = build_trainer(cfg, str(args.out / "runs" / name)).fit()
     seconds = time.perf_counter() - start
-    print(f"{family}: {args.steps} steps in {seconds:.0f} s; val {result['final']}", flush=True)
+    print(f"{name}: {steps} steps in {seconds:.0f} s; val {result['final']}", flush=True)
+    return result["checkpoint"], seconds
+
+
+def train_and_export(family: str, args: argparse.Namespace, extra: list[str]) -> tuple[Path, str, float]:
+    """Train ``family`` for ``args.steps`` and export it; returns ``(bundle dir, checkpoint, training seconds)``."""
+    checkpoint, seconds = train(family, family, args.steps, args, extra)
     bundle = args.out / "bundles" / family
-    _, report = export_checkpoint(result["checkpoint"], bundle)
+    _, report = export_checkpoint(checkpoint, bundle)
     print(f"{family}: exported to {bundle} (parity worst rel {report.worst_rel:.1e})", flush=True)
-    return bundle, seconds
+    return bundle, checkpoint, seconds
+
+
+def regression_gain(checkpoint: str | Path, num_pairs: int = 48) -> dict[str, float]:
+    """How much of each regression target a SiamRPN checkpoint predicts, on held-out pairs.
+
+    Least-squares slope of predicted on target ``(dx, dy, dw, dh)`` over the
+    positive anchors of ``num_pairs`` generator pairs (seed 777, never trained
+    on) with the RPN recipe's scale and aspect changes: 1 is a perfect
+    regressor, 0 one that always returns the anchor. A size gain well below 1
+    means the tracker's box size cannot follow the target (it drifts with the
+    tracker's own estimate), whatever the classification does.
+    """
+    model, _ = load_model(checkpoint)
+    model.eval()
+    pairs = SyntheticPairs(seed=777, length=num_pairs, shift=32.0, negative_prob=0.0,
+                           aspect={"prob": 1.0, "strength": 0.25}, scale={"prob": 1.0, "strength": 0.25})
+    batch = {k: torch.stack([pairs[i][k] for i in range(num_pairs)]) for k in ("exemplar", "search", "box")}
+    with torch.no_grad():
+        cls, loc = model(batch["exemplar"], batch["search"])
+    anchors = model.anchors.grid(cls.shape[-1], batch["search"].shape[-1] / 2.0)
+    labels, deltas = assign_targets(anchors, batch["box"], AssignConfig(max_pos=10**6, num_samples=10**6),
+                                    box_seeds(batch["box"]))
+    pos = labels == 1
+    pred = loc.reshape(num_pairs, 4, -1).transpose(1, 2)[pos].numpy()
+    target = deltas[pos].numpy()
+    return {name: float(np.polyfit(target[:, j], pred[:, j], 1)[0]) for j, name in enumerate(("dx", "dy", "dw", "dh"))}
 
 
 def summarise(results, sequences) -> dict:
@@ -86,17 +130,20 @@ def print_summary(table: dict) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=300, help="training steps of each family")
+    ap.add_argument("--pretrain-steps", type=int, default=0,
+                    help="steps of a shared SiamFC stage both families start from (0: both from scratch)")
     ap.add_argument("--batch-size", type=int, default=8)
     ap.add_argument("--width", type=float, default=0.5, help="AlexNet channel multiplier of both")
     ap.add_argument("--seed", type=int, default=0, help="training seed of both")
     ap.add_argument("--workers", type=int, default=1, help="DataLoader workers")
-    ap.add_argument("--rpn-shift", type=float, default=64.0, help="SiamRPN's search-crop shift (pysot: 64)")
     ap.add_argument("--lr-end", type=float, default=1e-3,
-                    help="final learning rate of both (the default 1e-5 stalls SiamRPN's sparse loss after ~200 steps)")
-    ap.add_argument("--rpn-grad-clip", type=float, default=5.0,
-                    help="SiamRPN's gradient-norm clip (its loss diverged without one at the higher final LR)")
+                    help="final learning rate of both (experiment=siamrpn's; the default 1e-5 stalls the RPN loss)")
     ap.add_argument("--rpn", action="append", default=[], help="extra Hydra override for SiamRPN only")
     ap.add_argument("--siamfc", action="append", default=[], help="extra Hydra override for SiamFC only")
+    ap.add_argument("--siamfc-bundle", type=Path, default=None,
+                    help="evaluate this exported SiamFC bundle instead of training one (e.g. from an earlier run)")
+    ap.add_argument("--siamrpn-bundle", type=Path, default=None,
+                    help="evaluate this exported SiamRPN bundle instead of training one")
     ap.add_argument("--bench-seed", type=int, default=0)
     ap.add_argument("--num-sequences", type=int, default=30)
     ap.add_argument("--length", type=int, default=100)
@@ -106,9 +153,22 @@ def main() -> None:
     args = ap.parse_args()
 
     shared = [f"optim.lr_end={args.lr_end}"]
-    fc_bundle, fc_seconds = train_and_export("siamfc", args, [*shared, *args.siamfc])
-    rpn_bundle, rpn_seconds = train_and_export("siamrpn", args, [*shared, f"data.train.shift={args.rpn_shift}",
-                                                                 f"trainer.grad_clip={args.rpn_grad_clip}", *args.rpn])
+    fc_init, rpn_init, pre_seconds = [], [], 0.0
+    if args.pretrain_steps:
+        stage, pre_seconds = train("siamfc", "pretrain_siamfc", args.pretrain_steps, args, shared)
+        fc_init = [f"trainer.init_from={stage}", 'trainer.init_prefixes=[""]']  # all of SiamFC's weights
+        rpn_init = [f"trainer.init_from={stage}", "model.task.freeze_backbone_steps=100"]  # backbone only
+    if args.siamfc_bundle is None:
+        fc_bundle, _, fc_seconds = train_and_export("siamfc", args, [*shared, *fc_init, *args.siamfc])
+    else:
+        fc_bundle, fc_seconds = args.siamfc_bundle, float("nan")
+    if args.siamrpn_bundle is None:
+        rpn_bundle, rpn_checkpoint, rpn_seconds = train_and_export("siamrpn", args, [*shared, *rpn_init, *args.rpn])
+        gain = regression_gain(rpn_checkpoint)
+        print("siamrpn regression gain on held-out pairs (1 = perfect, 0 = the anchor): "
+              + ", ".join(f"{k} {v:.2f}" for k, v in gain.items()), flush=True)
+    else:
+        rpn_bundle, rpn_seconds, gain = args.siamrpn_bundle, float("nan"), {}
 
     sequences = synthetic_benchmark(seed=args.bench_seed, num_sequences=args.num_sequences, length=args.length)
     print(f"\nbenchmark: {len(sequences)} clips x {args.length} frames (seed {args.bench_seed}), "
@@ -120,7 +180,8 @@ def main() -> None:
     table = summarise(results, sequences)
     print_summary(table)
     record = {"args": {k: str(v) for k, v in vars(args).items()},
-              "train_seconds": {"siamfc": fc_seconds, "siamrpn": rpn_seconds}, "results": table}
+              "train_seconds": {"pretrain_siamfc": pre_seconds, "siamfc": fc_seconds, "siamrpn": rpn_seconds},
+              "siamrpn_regression_gain": gain, "results": table}
     (args.out / "results.json").write_text(json.dumps(record, indent=2) + "\n")
     print(f"\nresults in {args.out / 'results.json'}")
 

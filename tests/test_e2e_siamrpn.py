@@ -5,10 +5,12 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 
 from conftest import PYTHON, ROOT, compose_train
 from siamtrack.cli.train import build_trainer
+from siamtrack.engine.checkpoint import CheckpointError, load_checkpoint
 from siamtrack.data.sequences import render_sequence
 from siamtrack.export.bundle_from_checkpoint import export_checkpoint
 from siamtrack.runtime import load_bundle_meta, load_tracker
@@ -58,3 +60,45 @@ def test_resume_continues_exactly(tmp_path: Path):
     a, b = full.task.model.state_dict(), resumed.task.model.state_dict()
     for k in a:
         assert torch.allclose(a[k].float(), b[k].float(), atol=1e-6, rtol=1e-5), k
+
+
+def test_init_from_siamfc_backbone(tmp_path: Path):
+    """trainer.init_from copies a SiamFC run's backbone (and nothing else) into a fresh SiamRPN;
+    a backbone of another width is refused, naming the tensor."""
+    fc = build_trainer(compose_train("trainer.max_steps=1"), tmp_path / "fc")
+    ckpt = fc.fit()["checkpoint"]
+    rpn = build_trainer(compose_train("model=siamrpn", f"trainer.init_from={ckpt}"),
+                        tmp_path / "rpn")
+    head_before = {k: v.clone() for k, v in rpn.task.model.head.state_dict().items()}
+    rpn.maybe_init()
+    source = load_checkpoint(ckpt)["modules"]["model"]
+    backbone = rpn.task.model.backbone.state_dict()
+    assert backbone and all(torch.equal(v, source[f"backbone.{k}"]) for k, v in backbone.items())
+    assert all(torch.equal(v, head_before[k]) for k, v in rpn.task.model.head.state_dict().items())
+
+    wide = build_trainer(compose_train("model=siamrpn", "model.net.backbone.width=0.75", f"trainer.init_from={ckpt}"),
+                         tmp_path / "wide")
+    with pytest.raises(CheckpointError, match=r"backbone\..*has shape"):
+        wide.maybe_init()
+    typo = build_trainer(compose_train("model=siamrpn", f"trainer.init_from={ckpt}", "trainer.init_prefixes=[backbon.]"),
+                         tmp_path / "typo")
+    with pytest.raises(CheckpointError, match="matches no tensor"):
+        typo.maybe_init()
+
+    # A resumed run keeps its own weights: init_from is not read (here it no longer exists).
+    resumed = build_trainer(compose_train("trainer.resume=auto", f"trainer.init_from={tmp_path / 'gone.pt'}",
+                                          "trainer.max_steps=2"), tmp_path / "fc")
+    assert resumed.fit()["step"] == 2
+
+
+def test_siamrpn_experiment_recipe_composes():
+    """experiment=siamrpn selects the model and the recipe the README and the comparison script use."""
+    from hydra import compose, initialize_config_dir
+
+    from siamtrack.cli._hydra import CONFIG_DIR
+
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        cfg = compose("train", overrides=["experiment=siamrpn"])
+    assert cfg.model.family == "siamrpn" and cfg.data.train.shift == 64.0
+    assert cfg.data.train.aspect.prob == 1.0 and cfg.trainer.grad_clip == 5.0 and cfg.optim.lr_end == 1e-3
+    assert cfg.model.task.assign.num_samples - cfg.model.task.assign.max_pos > 17 * 17 * 5  # every anchor labelled

@@ -50,6 +50,17 @@ def test_learning_rate_decays_log_linearly(tmp_path):
     assert trainer.schedulers["model"].get_last_lr()[0] == pytest.approx(1e-4)
 
 
+def test_adamw_with_decoupled_decay_and_unknown_optimiser_refused(tmp_path):
+    trainer = build_trainer(compose_train("optim=adamw", "trainer.max_steps=2"), tmp_path / "adamw")
+    opt = trainer.optimizers["model"]
+    assert isinstance(opt, torch.optim.AdamW)
+    assert [g["weight_decay"] for g in opt.param_groups] == [pytest.approx(1e-2), 0.0]  # no decay on BN/bias
+    trainer.fit()
+    assert trainer.schedulers["model"].get_last_lr()[0] == pytest.approx(1e-4)
+    with pytest.raises(ValueError, match="optim.name='adam'; expected one of"):
+        build_trainer(compose_train("optim.name=adam"), tmp_path / "bad")
+
+
 class NaNAfter(torch.utils.data.Dataset):
     def __init__(self, base, bad_from):
         self.base, self.bad_from, self.calls = base, bad_from, 0

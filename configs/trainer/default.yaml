@@ -7,6 +7,8 @@ log_every: 10
 val_every: 500
 ckpt_every: 500
 resume: null           # null | auto | path/to/step_XXXXXXXX.pt
+init_from: null        # another run's checkpoint: its weights under init_prefixes start this run
+init_prefixes: [backbone.]
 grad_clip: null
 device: auto           # auto | cpu | cuda | cuda:1
 progress: true

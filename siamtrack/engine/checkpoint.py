@@ -6,7 +6,7 @@ import os
 import re
 import tempfile
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import torch
 
@@ -83,3 +83,48 @@ def find_latest(ckpt_dir: str | Path) -> Path | None:
             continue
         return p
     return None
+
+
+def init_from_checkpoint(module: torch.nn.Module, path: str | Path, prefixes: Sequence[str],
+                         module_name: str = "model") -> list[str]:
+    """Copy the weights under ``prefixes`` from another run's checkpoint into ``module``.
+
+    Transfer, not resume: only parameters and buffers whose names start with
+    one of ``prefixes`` (e.g. ``backbone.``) are copied, so a SiamRPN can start
+    from a trained SiamFC's backbone; optimiser, schedule and step are not touched.
+
+    Args:
+        module: The network to initialise (its ``state_dict`` names).
+        path: A siamtrack checkpoint (:func:`save_checkpoint`).
+        prefixes: Name prefixes to copy; each must match at least one tensor.
+        module_name: Which entry of the checkpoint's ``modules`` to read.
+
+    Returns:
+        The copied tensor names.
+
+    Raises:
+        CheckpointError: if the file is bad, lacks ``module_name``, a prefix
+            matches nothing in ``module``, or a tensor under a prefix is
+            missing from the checkpoint or has another shape.
+    """
+    data = load_checkpoint(path)
+    source = data["modules"].get(module_name)
+    if source is None:
+        raise CheckpointError(f"checkpoint {path} has no module {module_name!r} (it holds {sorted(data['modules'])})")
+    target = module.state_dict()
+    copied = []
+    for prefix in prefixes:
+        names = [n for n in target if n.startswith(prefix)]
+        if not names:
+            raise CheckpointError(f"init prefix {prefix!r} matches no tensor of {type(module).__name__}")
+        for name in names:
+            if name not in source:
+                raise CheckpointError(f"checkpoint {path} ({data.get('family', '?')}) lacks {name!r}: its network "
+                                      "does not match this one under that prefix (same backbone and width?)")
+            if source[name].shape != target[name].shape:
+                raise CheckpointError(f"checkpoint {path}: {name!r} has shape {tuple(source[name].shape)}, this "
+                                      f"network needs {tuple(target[name].shape)} (same backbone and width?)")
+            target[name] = source[name]
+            copied.append(name)
+    module.load_state_dict(target)
+    return copied

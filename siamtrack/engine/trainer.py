@@ -18,13 +18,15 @@ from tqdm import tqdm
 
 from siamtrack.data.synthetic import worker_init
 from siamtrack.engine.distributed import DistInfo, max_parameter_divergence
-from siamtrack.engine.checkpoint import checkpoint_path, find_latest, load_checkpoint, save_checkpoint
+from siamtrack.engine.checkpoint import (checkpoint_path, find_latest, init_from_checkpoint, load_checkpoint,
+                                        save_checkpoint)
 from siamtrack.engine.sampler import StepBatchSampler
 import siamtrack
 from siamtrack.engine.tasks import NonFiniteLossError, Task, exponential_lr
 
 PRECISIONS = ("fp32", "bf16", "fp16")
 NONFINITE_POLICIES = ("stop", "skip")
+OPTIMIZERS = ("sgd", "adamw")
 
 
 def package_versions() -> dict[str, str]:
@@ -62,6 +64,10 @@ class TrainerConfig:
         val_every: Steps between validations (0: only before and after training).
         ckpt_every: Steps between checkpoints (one is always written at the end).
         resume: ``None``, ``"auto"`` (newest good checkpoint of this run) or a path.
+        init_from: Checkpoint of another run whose weights under
+            ``init_prefixes`` start this run (transfer, e.g. a SiamFC backbone
+            for SiamRPN); used at step 0 only, a resume takes precedence.
+        init_prefixes: State-dict name prefixes copied from ``init_from``.
         grad_clip: Max gradient norm, or ``None``.
         device: ``auto`` (CUDA when available), ``cpu`` or ``cuda[:i]``.
         progress: Show a tqdm bar.
@@ -80,6 +86,8 @@ class TrainerConfig:
     val_every: int = 500
     ckpt_every: int = 500
     resume: str | None = None
+    init_from: str | None = None
+    init_prefixes: tuple[str, ...] = ("backbone.",)
     grad_clip: float | None = None
     device: str = "auto"
     progress: bool = True
@@ -90,12 +98,15 @@ class TrainerConfig:
 
 @dataclass
 class OptimConfig:
-    """SGD with SiamFC's log-spaced decay from ``lr`` to ``lr_end`` over the run.
+    """An optimiser with SiamFC's log-spaced decay from ``lr`` to ``lr_end`` over the run.
 
+    ``name``: ``sgd`` (SiamFC's; uses ``momentum``) or ``adamw`` (decoupled
+    weight decay, torch's default betas; ``configs/optim/adamw.yaml``).
     Weight decay applies to conv/linear weights only (not to biases and BN
     parameters), the usual practice; SiamFC's paper applies it to all.
     """
 
+    name: str = "sgd"
     lr: float = 1e-2
     lr_end: float = 1e-5
     momentum: float = 0.9
@@ -137,6 +148,8 @@ class Trainer:
         self.device = resolve_device(cfg.device)
         if self.device.type == "cuda" and self.dist.distributed:
             self.device = torch.device("cuda", self.dist.local_rank)
+        if optim.name not in OPTIMIZERS:
+            raise ValueError(f"optim.name={optim.name!r}; expected one of {OPTIMIZERS}")
         if cfg.nonfinite not in NONFINITE_POLICIES:
             raise ValueError(f"trainer.nonfinite={cfg.nonfinite!r}; expected one of {NONFINITE_POLICIES}")
         if cfg.precision == "fp16" and self.device.type != "cuda":
@@ -168,6 +181,8 @@ class Trainer:
         no_decay = [p for p in params if p.ndim <= 1]
         groups = [{"params": decay, "weight_decay": self.optim_cfg.weight_decay},
                   {"params": no_decay, "weight_decay": 0.0}]
+        if self.optim_cfg.name == "adamw":
+            return torch.optim.AdamW(groups, lr=self.optim_cfg.lr)
         return torch.optim.SGD(groups, lr=self.optim_cfg.lr, momentum=self.optim_cfg.momentum)
 
     def _cache_val(self, val_set: Dataset | None) -> list[dict[str, torch.Tensor]]:
@@ -255,17 +270,28 @@ class Trainer:
         self.step = int(data["step"])
         self.skipped_steps = int(data.get("skipped_steps", 0))
 
-    def maybe_resume(self) -> None:
-        """Apply ``trainer.resume``: nothing, ``auto`` or an explicit checkpoint."""
+    def maybe_init(self) -> None:
+        """Apply ``trainer.init_from``: copy the ``init_prefixes`` weights of another run's checkpoint."""
+        if not self.cfg.init_from:
+            return
+        if "model" not in self.modules:
+            raise ValueError(f"trainer.init_from needs a task with a 'model' network; {self.task.family} has "
+                             f"{sorted(self.modules)}")
+        copied = init_from_checkpoint(self.modules["model"], self.cfg.init_from, self.cfg.init_prefixes)
+        print(f"initialised {len(copied)} tensors under {list(self.cfg.init_prefixes)} from {self.cfg.init_from}")
+
+    def maybe_resume(self) -> bool:
+        """Apply ``trainer.resume``: nothing, ``auto`` or an explicit checkpoint; ``True`` if it resumed."""
         resume = self.cfg.resume
         if not resume:
-            return
+            return False
         path = find_latest(self.run_dir / "checkpoints") if resume == "auto" else Path(resume)
         if path is None:
             print(f"resume=auto: no checkpoint in {self.run_dir / 'checkpoints'}, starting from step 0")
-            return
+            return False
         self.load(path)
         print(f"resumed from {path} at step {self.step}")
+        return True
 
     # ------------------------------------------------------------- validation
     def validate(self) -> dict[str, float]:
@@ -365,7 +391,8 @@ class Trainer:
         Raises:
             NonFiniteLossError: when a loss is NaN/inf (nothing is saved for that step).
         """
-        self.maybe_resume()
+        if not self.maybe_resume():  # a resumed run has its own weights; init_from only starts a run
+            self.maybe_init()
         self.write_run_info()
         cfg = self.cfg
         for m in self.modules.values():

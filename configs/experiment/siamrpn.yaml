@@ -1,0 +1,20 @@
+# @package _global_
+# SiamRPN's training recipe on the synthetic generator:  siamtrack-train experiment=siamrpn
+#   [trainer.init_from=runs/<siamfc run>/checkpoints/step_XXXXXXXX.pt  model.task.freeze_backbone_steps=100]
+# (scripts/compare_rpn_siamfc.py measures it against SiamFC.)
+defaults:
+  - override /model: siamrpn
+data:
+  train:
+    shift: 64.0                         # targets well off-centre, so the classifier must localise (pysot: 64)
+    scale: {prob: 0.8, strength: 0.25}  # stronger size and shape changes between the frames than SiamFC's
+    aspect: {prob: 1.0, strength: 0.25} # default, so the regression sees sizes to learn
+model:
+  task:
+    assign:                   # every anchor labelled: the balanced loss needs no subsampling, and
+      max_pos: 1000           # dense labels learn faster from scratch than pysot's 16 of 64
+      num_samples: 100000
+optim:
+  lr_end: 1.0e-3              # the default 1e-5 stalls the RPN loss after ~200 steps
+trainer:
+  grad_clip: 5.0              # the loss diverged without one at the higher final lr
