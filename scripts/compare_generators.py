@@ -1,6 +1,6 @@
 """Does the full synthetic generator teach tracking better than the spine's first one?
 
-Trains the same half-width SiamFC with the same budget (seed, steps, schedule)
+Trains the same half-width SiamFC with the same budget (seeds, steps, schedule)
 on each row of :data:`GENERATORS`: ``data=synthetic_v1`` (the spine's first
 generator), ``data=synthetic`` (the full generator) and the full generator
 with 30 % of its scenes in the first generator's plainer style; exports the bundles and evaluates them, plus NCC
@@ -9,9 +9,13 @@ length=80)`` in both renderer versions (1: the spine's renderer, which the first
 generator also uses; 2: the full renderer). Prints the success AUCs and writes
 ``results.json``.
 
-Usage (about 30 minutes on 2 CPU cores; run under the shared lock)::
+With ``--seeds`` each generator trains once per training seed and the AUCs
+are also averaged over the seeds: single runs at this budget differ by up to
+0.05 AUC between seeds, as much as the generators do.
 
-    flock /tmp/siamtrack_heavy.lock python scripts/compare_generators.py [--steps 400] [--width 0.5]
+Usage (about 10 minutes per generator and seed on 2 CPU cores; run under the shared lock)::
+
+    flock /tmp/siamtrack_heavy.lock python scripts/compare_generators.py --only v1 full --seeds 0 1 2
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ import argparse
 import json
 import time
 from pathlib import Path
+
+import numpy as np
 
 from hydra import compose, initialize_config_dir
 
@@ -59,7 +65,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=400, help="training steps per generator (the demo's 400)")
     parser.add_argument("--width", type=float, default=0.5, help="AlexNet width multiplier")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0],
+                        help="training seeds; each generator trains once per seed, AUCs are also averaged")
     parser.add_argument("--bench-seed", type=int, default=1, help="benchmark seed (1: never used while tuning)")
     parser.add_argument("--num-sequences", type=int, default=12)
     parser.add_argument("--length", type=int, default=80)
@@ -73,8 +80,10 @@ def main() -> None:
     from siamtrack.eval.baselines import TemplateMatchingTracker
     from siamtrack.runtime import load_tracker
 
-    bundles = {label: train_and_export(name, overrides, args.steps, args.width, args.out, args.seed)
-               for label, (name, overrides) in GENERATORS.items() if not args.only or name in args.only}
+    bundles = {f"{label} seed {seed}": train_and_export(f"{name}_s{seed}", overrides, args.steps, args.width,
+                                                         args.out, seed)
+               for seed in args.seeds for label, (name, overrides) in GENERATORS.items()
+               if not args.only or name in args.only}
     trackers = {name: (lambda b=b: load_tracker(b)) for name, b in bundles.items()}
     trackers["ncc template matching"] = TemplateMatchingTracker
     table: dict[str, dict[str, float]] = {}
@@ -83,12 +92,17 @@ def main() -> None:
         print(f"\nsynthetic benchmark {bench}", flush=True)
         results = evaluate_trackers(trackers, synthetic_benchmark(**bench), progress=False)
         print_table(results)
-        table[f"benchmark_v{version}"] = {name: float(r.aggregate.auc) for name, r in results.items()}
+        aucs = {name: float(r.aggregate.auc) for name, r in results.items()}
+        for label in GENERATORS:  # mean over the training seeds
+            runs = [a for name, a in aucs.items() if name.startswith(f"{label} seed ")]
+            if runs:
+                aucs[f"{label}, mean of {len(runs)} seeds"] = float(np.mean(runs))
+        table[f"benchmark_v{version}"] = aucs
     print("\nsuccess AUC (one-pass):")
     for bench_name, aucs in table.items():
         print(f"  {bench_name}: " + ", ".join(f"{n} {a:.3f}" for n, a in aucs.items()))
     args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "results.json").write_text(json.dumps({"steps": args.steps, "width": args.width, "seed": args.seed,
+    (args.out / "results.json").write_text(json.dumps({"steps": args.steps, "width": args.width, "seeds": args.seeds,
                                                        "bench_seed": args.bench_seed, "auc": table}, indent=2))
     print(f"results in {args.out / 'results.json'}")
 
