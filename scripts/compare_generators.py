@@ -11,7 +11,7 @@ generator also uses; 2: the full renderer). Prints the success AUCs and writes
 
 With ``--seeds`` each generator trains once per training seed and the AUCs
 are also averaged over the seeds: single runs at this budget differ by up to
-0.05 AUC between seeds, as much as the generators do.
+0.065 AUC between seeds, more than the generators do.
 
 Usage (about 10 minutes per generator and seed on 2 CPU cores; run under the shared lock)::
 

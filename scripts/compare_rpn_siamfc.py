@@ -42,7 +42,7 @@ from siamtrack.eval.metrics import aggregate
 from siamtrack.export.bundle_from_checkpoint import export_checkpoint
 from siamtrack.export.model_io import load_model
 from siamtrack.runtime import load_tracker
-from siamtrack.targets.anchors import AssignConfig, assign_targets, box_seeds
+from siamtrack.targets.anchors import AssignConfig, anchor_deltas, assign_targets, box_seeds
 
 ROOT = Path(__file__).resolve().parents[1]
 ATTRIBUTE = "aspect_change"
@@ -51,7 +51,8 @@ ATTRIBUTE = "aspect_change"
 def train(family: str, name: str, steps: int, args: argparse.Namespace, extra: list[str]) -> tuple[str, float]:
     """Train ``family`` (``siamrpn``: ``experiment=siamrpn``) for ``steps``; returns ``(checkpoint, seconds)``."""
     overrides = [
-        "experiment=siamrpn" if family == "siamrpn" else f"model={family}", f"run_name=compare_{name}", f"seed={args.seed}",
+        "experiment=siamrpn" if family == "siamrpn" else f"model={family}",
+        f"run_name=compare_{name}", f"seed={args.seed}",
         f"model.net.backbone.width={args.width}",
         f"trainer.max_steps={steps}", f"trainer.batch_size={args.batch_size}",
         "trainer.precision=fp32", "trainer.channels_last=true", f"trainer.num_workers={args.workers}",
@@ -95,10 +96,10 @@ def regression_gain(checkpoint: str | Path, num_pairs: int = 48) -> dict[str, fl
     with torch.no_grad():
         cls, loc = model(batch["exemplar"], batch["search"])
     anchors = model.anchors.grid(cls.shape[-1], batch["search"].shape[-1] / 2.0)
-    labels, deltas = assign_targets(anchors, batch["box"], AssignConfig(max_pos=10**6, num_samples=10**6),
-                                    box_seeds(batch["box"]))
+    every_positive = AssignConfig(max_pos=10**6, num_samples=10**6)  # only positives carry regression targets
+    labels, deltas = assign_targets(anchors, batch["box"], every_positive, box_seeds(batch["box"]))
     pos = labels == 1
-    pred = loc.reshape(num_pairs, 4, -1).transpose(1, 2)[pos].numpy()
+    pred = anchor_deltas(loc)[pos].numpy()
     target = deltas[pos].numpy()
     return {name: float(np.polyfit(target[:, j], pred[:, j], 1)[0]) for j, name in enumerate(("dx", "dy", "dw", "dh"))}
 

@@ -11,6 +11,8 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from siamtrack.targets.anchors import anchor_deltas
+
 __all__ = ["REG_LOSSES", "rpn_cls_loss", "rpn_reg_loss", "rpn_loss"]
 
 REG_LOSSES = ("smooth_l1", "l1")
@@ -63,7 +65,7 @@ def rpn_reg_loss(loc: torch.Tensor, deltas: torch.Tensor, labels: torch.Tensor, 
     """
     if kind not in REG_LOSSES:
         raise ValueError(f"reg_loss={kind!r}; expected one of {REG_LOSSES}")
-    pred = loc.float().reshape(loc.shape[0], 4, -1).transpose(1, 2)  # [B, A, 4]
+    pred = anchor_deltas(loc)  # [B, A, 4]
     pos = labels == 1
     if not pos.any():
         return pred.sum() * 0.0  # keeps the graph (and DDP's bookkeeping) connected

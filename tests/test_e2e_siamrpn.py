@@ -80,8 +80,8 @@ def test_init_from_siamfc_backbone(tmp_path: Path):
                          tmp_path / "wide")
     with pytest.raises(CheckpointError, match=r"backbone\..*has shape"):
         wide.maybe_init()
-    typo = build_trainer(compose_train("model=siamrpn", f"trainer.init_from={ckpt}", "trainer.init_prefixes=[backbon.]"),
-                         tmp_path / "typo")
+    typo = build_trainer(compose_train("model=siamrpn", f"trainer.init_from={ckpt}",
+                                       "trainer.init_prefixes=[backbon.]"), tmp_path / "typo")
     with pytest.raises(CheckpointError, match="matches no tensor"):
         typo.maybe_init()
 

@@ -12,7 +12,7 @@ from torchvision.utils import draw_bounding_boxes
 
 from siamtrack.engine.tasks import Batch, Task, _bgr_to_rgb01, _draw_boxes
 from siamtrack.losses_rpn import REG_LOSSES, rpn_loss
-from siamtrack.targets.anchors import AssignConfig, assign_targets, box_seeds, decode
+from siamtrack.targets.anchors import AssignConfig, anchor_deltas, assign_targets, box_seeds, decode
 
 
 class RPNTask(Task):
@@ -188,7 +188,7 @@ def _top_boxes(cls: torch.Tensor, loc: torch.Tensor, anchors: torch.Tensor, top:
     """
     b = cls.shape[0]
     fg = torch.softmax(cls.float().reshape(b, 2, -1), dim=1)[:, 1]  # [B, A]
-    boxes = decode(loc.float().reshape(b, 4, -1).transpose(1, 2), anchors[None])  # [B, A, 4]
+    boxes = decode(anchor_deltas(loc), anchors[None])  # [B, A, 4]
     out_boxes = boxes.new_zeros(b, top, 4)
     out_scores = fg.new_full((b, top), -1.0)
     for i in range(b):

@@ -40,6 +40,7 @@ __all__ = [
     "DEFAULT_RATIOS",
     "AnchorGenerator",
     "AssignConfig",
+    "anchor_deltas",
     "assign_targets",
     "box_seeds",
     "decode",
@@ -151,6 +152,11 @@ def encode(boxes: torch.Tensor, anchors: torch.Tensor) -> torch.Tensor:
     d_xy = (boxes[..., :2] - anchors[..., :2]) / anchors[..., 2:]
     d_wh = torch.log(boxes[..., 2:] / anchors[..., 2:])
     return torch.cat([d_xy, d_wh], dim=-1)
+
+
+def anchor_deltas(loc: torch.Tensor) -> torch.Tensor:
+    """A head's ``loc`` ``[B, 4k, R, R]`` (channel ``j · k + a``) as fp32 ``[B, A, 4]`` rows in anchor order."""
+    return loc.float().reshape(loc.shape[0], 4, -1).transpose(1, 2)
 
 
 def decode(deltas: torch.Tensor, anchors: torch.Tensor, clip: float = DELTA_CLIP) -> torch.Tensor:
