@@ -21,7 +21,7 @@ from siamtrack.runtime.siamfc import ScoreMapTracker
 from siamtrack.runtime.siamrpn import SiamRPNTracker
 from siamtrack.runtime.steering import Steerable, TemplateUpdatable
 from test_runtime import TOY_META, FakeBackend, delta_response
-from test_runtime_bundle import make_toy_bundle
+from test_runtime_bundle import make_toy_bundle, make_two_square_clip
 
 SIDE = 32
 
@@ -122,15 +122,7 @@ def test_toy_bundle_tracks_two_targets(tmp_path: Path) -> None:
     bundle = make_toy_bundle(tmp_path / "toy")
     meta = load_bundle_meta(bundle)
     backend = OrtBackend(bundle, meta, threads=1)
-    frames, gt = [], []
-    for t in range(12):
-        frame = np.full((240, 320, 3), 20, np.uint8)
-        boxes = [(40 + 5 * t, 40 + 3 * t, 30, 30), (230 - 3 * t, 150 + 2 * t, 30, 30)]
-        for x, y, w, h in boxes:
-            frame[y:y + h, x:x + w] = 230
-        frames.append(frame)
-        gt.append(boxes)
-    gt = np.asarray(gt, dtype=np.float64)
+    frames, gt = make_two_square_clip(12)
     controller = MultiTargetController(lambda: tracker_from_backend(backend, meta),
                                        MultiTargetConfig(confidence="relative"))
     iou, _, tracked, _ = run_clip(controller, frames, gt)

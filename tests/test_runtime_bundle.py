@@ -136,6 +136,23 @@ def make_square_clip(n: int = 20, size: tuple[int, int] = (240, 320), side: int 
     return frames, np.asarray(boxes, dtype=np.float64)
 
 
+def make_two_square_clip(n: int) -> tuple[list[np.ndarray], np.ndarray]:
+    """Two bright squares far apart, moving in opposite directions (the toy bundle cannot tell them apart up close).
+
+    Returns:
+        ``(frames, boxes)``: ``n`` ``[240, 320, 3]`` uint8 frames and ``[n, 2, 4]`` ``(x, y, w, h)``.
+    """
+    frames, boxes = [], []
+    for t in range(n):
+        frame = np.full((240, 320, 3), 20, np.uint8)
+        pair = [(40 + 5 * t, 40 + 3 * t, 30, 30), (230 - 3 * t, 150 + 2 * t, 30, 30)]
+        for x, y, w, h in pair:
+            frame[y:y + h, x:x + w] = 230
+        frames.append(frame)
+        boxes.append(pair)
+    return frames, np.asarray(boxes, dtype=np.float64)
+
+
 # ---------------------------------------------------------------------- tests
 @pytest.fixture()
 def bundle(tmp_path: Path) -> Path:

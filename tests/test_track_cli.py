@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from siamtrack.geometry import iou_xywh
-from test_runtime_bundle import make_square_clip, make_toy_bundle
+from test_runtime_bundle import make_square_clip, make_toy_bundle, make_two_square_clip
 
 REPO = Path(__file__).resolve().parents[1]
 N_FRAMES = 12
@@ -84,21 +84,8 @@ def test_track_cli_missing_setting(clip: dict, tmp_path: Path) -> None:
 
 
 # ------------------------------------------------------------ several targets
-def _two_square_clip(n: int) -> tuple[list[np.ndarray], np.ndarray]:
-    """Two bright squares far apart (the toy bundle cannot tell them apart up close)."""
-    frames, boxes = [], []
-    for t in range(n):
-        frame = np.full((240, 320, 3), 20, np.uint8)
-        pair = [(40 + 5 * t, 40 + 3 * t, 30, 30), (230 - 3 * t, 150 + 2 * t, 30, 30)]
-        for x, y, w, h in pair:
-            frame[y:y + h, x:x + w] = 230
-        frames.append(frame)
-        boxes.append(pair)
-    return frames, np.asarray(boxes, dtype=np.float64)
-
-
 def test_track_cli_several_boxes(clip: dict, tmp_path: Path) -> None:
-    frames, truth = _two_square_clip(N_FRAMES)
+    frames, truth = make_two_square_clip(N_FRAMES)
     folder = tmp_path / "frames"
     folder.mkdir()
     for i, frame in enumerate(frames):
