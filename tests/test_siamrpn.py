@@ -385,7 +385,9 @@ def test_torch_and_onnx_trackers_agree_on_a_clip(bundles, case):
     for i in range(1, len(seq)):
         box_o, score_o = onnx_t.update(seq.frame(i))
         box_t, score_t = torch_t.update(seq.frame(i))
-        assert np.abs(box_o - box_t).max() <= 0.5, f"frame {i}: {box_o} vs {box_t}"
+        # An untrained head grows the box by ~40 % a frame here, and each frame's crop scale multiplies
+        # the previous frames' fp32 differences, hence a relative term beside the half pixel.
+        np.testing.assert_allclose(box_o, box_t, rtol=2e-3, atol=0.5, err_msg=f"frame {i}")
         assert score_o == pytest.approx(score_t, rel=1e-3, abs=1e-5)
 
 

@@ -66,6 +66,28 @@ def test_negative_pairs_lie_outside_the_crop_and_give_all_negative_labels():
     assert not any(bool(pos[i]["negative"]) for i in range(3))
 
 
+def test_swap_trades_the_frames_of_positive_pairs_only(monkeypatch):
+    import siamtrack.data.synthetic as synthetic
+
+    seen = []
+    real = synthetic.crop_pair
+
+    def spy(frame_z, box_z, frame_x, box_x, *args, **kwargs):
+        seen.append((frame_z, box_z, frame_x, box_x))
+        return real(frame_z, box_z, frame_x, box_x, *args, **kwargs)
+
+    monkeypatch.setattr(synthetic, "crop_pair", spy)
+    for negative_prob in (0.0, 1.0):
+        for swap_prob in (0.0, 1.0):
+            render_pair(9, 3, PairConfig(swap_prob=swap_prob, negative_prob=negative_prob, **SMALL))
+    (fz, bz, fx, bx), (sfz, sbz, sfx, sbx), (nfz, _, nfx, nbx), (nsfz, _, nsfx, nsbx) = seen
+    assert not np.array_equal(fz, fx) and not np.array_equal(bz, bx)
+    assert np.array_equal(sfz, fx) and np.array_equal(sfx, fz)  # the frames trade roles ...
+    assert np.array_equal(sbz, bx) and np.array_equal(sbx, bz)  # ... and their boxes with them
+    assert nbx is None and nsbx is None  # a negative's search frame has no target to be an exemplar
+    assert np.array_equal(nsfz, nfz) and np.array_equal(nsfx, nfx)
+
+
 def test_every_effect_changes_the_pair_and_off_means_off():
     base = SyntheticPairs(seed=5, length=4, **SMALL, **ALL_OFF)
     plain = base[1]

@@ -80,6 +80,13 @@ class PairConfig:
             and image degradation still applies. Mixing both widens the
             appearance distribution the network sees. Off by default: at the
             demo budget it did not help (``scripts/compare_generators.py``).
+        swap_prob: Chance that a positive pair's two frames trade roles. The
+            between-frame changes run from the exemplar frame to the search
+            frame, and some grow the box on average (a rotation or deformation
+            only ever applied to the second frame widens its axis-aligned box:
+            mean log size +0.02 with ``experiment=siamrpn``); swapping half the
+            pairs makes every change symmetric, so the size a box regressor is
+            taught to expect has no drift (a tracker compounds it every frame).
         exemplar_effects: Factor on the image-effect probabilities for the exemplar crop.
         negative_prob: Chance of a negative pair (target absent from the search crop).
         negative_distractor_prob: Chance that a negative's crop is centred on a distractor.
@@ -109,6 +116,7 @@ class PairConfig:
     jpeg: Effect = _fx(0.3, 0.6)
     grayscale_prob: float = 0.05
     simple_style_prob: float = 0.0
+    swap_prob: float = 0.5
     exemplar_effects: float = 0.5
     negative_prob: float = 0.1
     negative_distractor_prob: float = 0.6
@@ -238,7 +246,11 @@ def render_pair(seed: int, index: int, cfg: PairConfig) -> dict[str, np.ndarray]
         raise RuntimeError(f"pair {index} of seed {seed}: the target left the frame 16 times; "
                            f"check frame_size {cfg.frame_size} against target_size {cfg.target_size}")
     frame_z, frame_x = drawn["frames"]
-    return crop_pair(frame_z, drawn["box_z"], frame_x, drawn["box_x"], rng, cfg, center_x=drawn["center_x"])
+    box_z, box_x = drawn["box_z"], drawn["box_x"]
+    # Drawn only when enabled, so swap_prob=0 keeps the stream of earlier versions bit for bit.
+    if box_x is not None and cfg.swap_prob > 0 and rng.random() < cfg.swap_prob:
+        frame_z, frame_x, box_z, box_x = frame_x, frame_z, box_x, box_z
+    return crop_pair(frame_z, box_z, frame_x, box_x, rng, cfg, center_x=drawn["center_x"])
 
 
 def to_tensor(image: np.ndarray) -> torch.Tensor:

@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["xcorr_up", "xcorr_depthwise", "UpChannelRPN", "DepthwiseXCorr", "DepthwiseRPN"]
+__all__ = ["xcorr_up", "xcorr_depthwise", "init_output_layer", "UpChannelRPN", "DepthwiseXCorr", "DepthwiseRPN"]
 
 
 def _check_batch(kernel: torch.Tensor, features: torch.Tensor) -> None:
@@ -67,6 +67,18 @@ def xcorr_depthwise(kernel: torch.Tensor, features: torch.Tensor) -> torch.Tenso
     return out.reshape(b, c, out.shape[-2], out.shape[-1])
 
 
+def init_output_layer(conv: nn.Conv2d, std: float = 0.01) -> None:
+    """Start a regression output near zero (every box = its anchor), as detection heads do.
+
+    With the default initialisation the first ``loc`` values are of unit scale,
+    i.e. random boxes up to ``e`` times their anchor: the smooth-L1 loss starts
+    near 1.4 instead of the ~0.25 of predicting the anchor, and the first ~100
+    steps go into undoing that (measured on the synthetic generator).
+    """
+    nn.init.normal_(conv.weight, std=std)
+    nn.init.zeros_(conv.bias)
+
+
 class UpChannelRPN(nn.Module):
     """SiamRPN's head: template convs raise the channels to ``2k·C'`` and ``4k·C'`` kernels.
 
@@ -97,6 +109,7 @@ class UpChannelRPN(nn.Module):
         self.search_cls = nn.Conv2d(in_channels, hidden, 3)
         self.search_loc = nn.Conv2d(in_channels, hidden, 3)
         self.loc_adjust = nn.Conv2d(4 * num_anchors, 4 * num_anchors, 1)
+        init_output_layer(self.loc_adjust)
 
     def template(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``[B, C, h, h]`` exemplar features → ``([B, 2k·C', h−2, h−2], [B, 4k·C', h−2, h−2])`` kernels."""
@@ -152,6 +165,7 @@ class DepthwiseRPN(nn.Module):
         self.in_channels, self.num_anchors, self.hidden = in_channels, num_anchors, hidden
         self.cls = DepthwiseXCorr(in_channels, hidden, 2 * num_anchors)
         self.loc = DepthwiseXCorr(in_channels, hidden, 4 * num_anchors)
+        init_output_layer(self.loc.head[-1])
 
     def template(self, z: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``[B, C, h, h]`` exemplar features → two ``[B, hidden, h−2, h−2]`` kernels."""
