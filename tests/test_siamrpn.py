@@ -113,6 +113,18 @@ def test_every_parameter_gets_a_finite_gradient(head):
     assert stats["num_pos"] > 0 and stats["num_neg"] > 0 and np.isfinite(stats["loss"])
 
 
+@pytest.mark.parametrize("head", HEADS)
+def test_a_fresh_head_starts_every_box_at_its_anchor(head):
+    batch = pair_batch()
+    model = make_model(head).train()
+    cls, loc = model(batch["exemplar"], batch["search"])
+    assert loc.abs().mean() < 0.05 < cls.std()  # deltas near 0: boxes = anchors; logits still spread
+    reset = make_model(head).train()
+    output = reset.head.loc_adjust if head is UpChannelRPN else reset.head.loc.head[-1]
+    output.reset_parameters()  # torch's default initialisation, for contrast
+    assert reset(batch["exemplar"], batch["search"])[1].abs().mean() > 0.1
+
+
 def test_step_is_deterministic_and_negative_pairs_have_no_positives():
     task = RPNTask(make_model().eval())
     batch = pair_batch()
