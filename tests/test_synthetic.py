@@ -66,26 +66,26 @@ def test_negative_pairs_lie_outside_the_crop_and_give_all_negative_labels():
     assert not any(bool(pos[i]["negative"]) for i in range(3))
 
 
-def test_swap_trades_the_frames_of_positive_pairs_only(monkeypatch):
-    import siamtrack.data.synthetic as synthetic
+def test_swap_trades_the_target_poses_of_positive_pairs_only():
+    from siamtrack.data.synthetic import _STREAM, render_frames
 
-    seen = []
-    real = synthetic.crop_pair
+    def drawn(swap_prob: float, **kw) -> dict:
+        cfg = PairConfig(swap_prob=swap_prob, scale=Effect(1.0, 0.4), aspect=Effect(1.0, 0.4), **SMALL, **kw)
+        for attempt in range(16):
+            out = render_frames(np.random.default_rng([9, 3, _STREAM, attempt]), cfg)
+            if out is not None:
+                return out
 
-    def spy(frame_z, box_z, frame_x, box_x, *args, **kwargs):
-        seen.append((frame_z, box_z, frame_x, box_x))
-        return real(frame_z, box_z, frame_x, box_x, *args, **kwargs)
-
-    monkeypatch.setattr(synthetic, "crop_pair", spy)
-    for negative_prob in (0.0, 1.0):
-        for swap_prob in (0.0, 1.0):
-            render_pair(9, 3, PairConfig(swap_prob=swap_prob, negative_prob=negative_prob, **SMALL))
-    (fz, bz, fx, bx), (sfz, sbz, sfx, sbx), (nfz, _, nfx, nbx), (nsfz, _, nsfx, nsbx) = seen
-    assert not np.array_equal(fz, fx) and not np.array_equal(bz, bx)
-    assert np.array_equal(sfz, fx) and np.array_equal(sfx, fz)  # the frames trade roles ...
-    assert np.array_equal(sbz, bx) and np.array_equal(sbx, bz)  # ... and their boxes with them
-    assert nbx is None and nsbx is None  # a negative's search frame has no target to be an exemplar
-    assert np.array_equal(nsfz, nfz) and np.array_equal(nsfx, nfx)
+    plain, swapped = drawn(0.0, negative_prob=0.0), drawn(1.0, negative_prob=0.0)
+    assert np.abs(np.log(plain["box_x"][2:] / plain["box_z"][2:])).max() > 0.1  # the pose changed
+    # sizes trade frames (positions do not, hence a pixel of rounding) ...
+    np.testing.assert_allclose(swapped["box_z"][2:], plain["box_x"][2:], atol=1.0)
+    np.testing.assert_allclose(swapped["box_x"][2:], plain["box_z"][2:], atol=1.0)
+    assert not np.array_equal(swapped["frames"][0], plain["frames"][0])
+    # ... and a negative pair, whose search frame has no target, is left alone
+    neg, neg_swapped = drawn(0.0, negative_prob=1.0), drawn(1.0, negative_prob=1.0)
+    assert neg["box_x"] is None and neg_swapped["box_x"] is None
+    assert all(np.array_equal(a, b) for a, b in zip(neg["frames"], neg_swapped["frames"]))
 
 
 def test_every_effect_changes_the_pair_and_off_means_off():

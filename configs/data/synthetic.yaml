@@ -34,7 +34,7 @@ train:
   jpeg: {prob: 0.3, strength: 0.6}          # 1 = JPEG quality down to 15
   grayscale_prob: 0.05
   simple_style_prob: 0.0        # share of scenes in the first generator's plainer style (render.py)
-  swap_prob: 0.5                # positives whose frames trade roles: between-frame changes symmetric
+  swap_prob: 0.0                # positives whose target poses trade frames (experiment=siamrpn: 0.5)
   exemplar_effects: 0.5         # factor on the image-effect probabilities for the exemplar
   negative_prob: 0.1            # search crop without the target (box placed outside the crop, negative=1)
   negative_distractor_prob: 0.6 # a negative's crop centred on a look-alike

@@ -9,11 +9,17 @@ data:
     shift: 64.0                         # targets well off-centre, so the classifier must localise (pysot: 64)
     scale: {prob: 0.8, strength: 0.25}  # stronger size and shape changes between the frames than SiamFC's
     aspect: {prob: 1.0, strength: 0.25} # default, so the regression sees sizes to learn
+    swap_prob: 0.5                      # target poses trade frames in half the pairs: no mean size
+                                        # change for the regression to learn (it was +2 %, and a
+                                        # tracker compounds it every frame)
 model:
   task:
     assign:                   # every anchor labelled: the balanced loss needs no subsampling, and
       max_pos: 1000           # dense labels learn faster from scratch than pysot's 16 of 64
       num_samples: 100000
+      neg_iou: 0.6            # no ignore band: with 0.3 the square anchor on a 2:1 or 3:1 target
+                              # (IoU 0.55, 0.40) is never a negative, so nothing teaches the classifier
+                              # aspect (300 steps: aspect-clip IoU 0.360 -> 0.379)
 optim:
   lr_end: 1.0e-3              # the default 1e-5 stalls the RPN loss after ~200 steps
 trainer:

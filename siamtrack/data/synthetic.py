@@ -80,13 +80,19 @@ class PairConfig:
             and image degradation still applies. Mixing both widens the
             appearance distribution the network sees. Off by default: at the
             demo budget it did not help (``scripts/compare_generators.py``).
-        swap_prob: Chance that a positive pair's two frames trade roles. The
-            between-frame changes run from the exemplar frame to the search
-            frame, and some grow the box on average (a rotation or deformation
-            only ever applied to the second frame widens its axis-aligned box:
-            mean log size +0.02 with ``experiment=siamrpn``); swapping half the
-            pairs makes every change symmetric, so the size a box regressor is
-            taught to expect has no drift (a tracker compounds it every frame).
+        swap_prob: Chance that a positive pair's two target poses (shape,
+            size, aspect, angle) trade frames. The changes are drawn from the
+            exemplar frame to the search frame, and some grow the box on average
+            (a rotation or deformation of the second frame only widens its
+            axis-aligned box: mean log size +0.02 with ``experiment=siamrpn``);
+            swapping half the poses makes them symmetric, so the size a box
+            regressor is taught to expect has no drift (a tracker compounds it
+            every frame). The occluder stays in the search frame: at tracking
+            time the exemplar is the clean first frame. On in the SiamRPN
+            recipe (``experiment=siamrpn``); off by default, as SiamFC (which
+            takes its size from a scale pyramid) did not gain from it
+            (``scripts/compare_generators.py``, 3 seeds: AUC 0.639 → 0.624 on
+            the v1 benchmark, 0.538 → 0.538 on v2).
         exemplar_effects: Factor on the image-effect probabilities for the exemplar crop.
         negative_prob: Chance of a negative pair (target absent from the search crop).
         negative_distractor_prob: Chance that a negative's crop is centred on a distractor.
@@ -116,7 +122,7 @@ class PairConfig:
     jpeg: Effect = _fx(0.3, 0.6)
     grayscale_prob: float = 0.05
     simple_style_prob: float = 0.0
-    swap_prob: float = 0.5
+    swap_prob: float = 0.0
     exemplar_effects: float = 0.5
     negative_prob: float = 0.1
     negative_distractor_prob: float = 0.6
@@ -202,6 +208,13 @@ def render_frames(rng: np.random.Generator, cfg: PairConfig) -> dict:
         occ_offset = (1.0 - cover) * size * np.array([math.cos(ang), math.sin(ang)])
         occ_angle = rng.uniform(0, 360)
 
+    # The target's pose (shape, size, aspect, angle) in each frame; the occluder stays in the search frame.
+    pose_z = (target, (1.0, 1.0), angle1)
+    pose_x = (target2, (s2 * math.sqrt(a2), s2 / math.sqrt(a2)), angle2)
+    # Drawn only when enabled, so swap_prob=0 keeps the stream of earlier versions bit for bit.
+    if not negative and cfg.swap_prob > 0 and rng.random() < cfg.swap_prob:
+        pose_z, pose_x = pose_x, pose_z
+
     frames, boxes = [], []
     for k, offset in enumerate((np.zeros(2), cam)):
         ox, oy = (margin + np.round(offset)).astype(int).clip(0, 2 * margin)
@@ -211,10 +224,11 @@ def render_frames(rng: np.random.Generator, cfg: PairConfig) -> dict:
             p = pos + (move if k else 0.0) + shift
             paste(frame, d, sprite_matrix(d, tuple(p), (1.0, 1.0), angle + (8.0 * k)))
         if k == 0:
-            box = paste(frame, target, sprite_matrix(target, tuple(c1), (1.0, 1.0), angle1))
+            sprite, stretch, angle = pose_z
+            box = paste(frame, sprite, sprite_matrix(sprite, tuple(c1), stretch, angle))
         elif not negative:
-            box = paste(frame, target2, sprite_matrix(target2, tuple(c2), (s2 * math.sqrt(a2), s2 / math.sqrt(a2)),
-                                                      angle2))
+            sprite, stretch, angle = pose_x
+            box = paste(frame, sprite, sprite_matrix(sprite, tuple(c2), stretch, angle))
             if occluder is not None:
                 paste(frame, occluder, sprite_matrix(occluder, tuple(c2 + occ_offset), (1.0, 1.0), occ_angle))
         else:
@@ -246,11 +260,7 @@ def render_pair(seed: int, index: int, cfg: PairConfig) -> dict[str, np.ndarray]
         raise RuntimeError(f"pair {index} of seed {seed}: the target left the frame 16 times; "
                            f"check frame_size {cfg.frame_size} against target_size {cfg.target_size}")
     frame_z, frame_x = drawn["frames"]
-    box_z, box_x = drawn["box_z"], drawn["box_x"]
-    # Drawn only when enabled, so swap_prob=0 keeps the stream of earlier versions bit for bit.
-    if box_x is not None and cfg.swap_prob > 0 and rng.random() < cfg.swap_prob:
-        frame_z, frame_x, box_z, box_x = frame_x, frame_z, box_x, box_z
-    return crop_pair(frame_z, box_z, frame_x, box_x, rng, cfg, center_x=drawn["center_x"])
+    return crop_pair(frame_z, drawn["box_z"], frame_x, drawn["box_x"], rng, cfg, center_x=drawn["center_x"])
 
 
 def to_tensor(image: np.ndarray) -> torch.Tensor:
