@@ -2,8 +2,10 @@
 
 Trains the same half-width SiamFC with the same budget (seeds, steps, schedule)
 on each row of :data:`GENERATORS`: ``data=synthetic_v1`` (the spine's first
-generator), ``data=synthetic`` (the full generator) and the full generator
-with 30 % of its scenes in the first generator's plainer style; exports the bundles and evaluates them, plus NCC
+generator), ``data=synthetic`` (the full generator), the full generator
+with 30 % of its scenes in the first generator's plainer style and the full
+generator with half its target poses swapped between the frames
+(``swap_prob``); exports the bundles and evaluates them, plus NCC
 template matching, one-pass on ``synthetic_benchmark(seed=1, num_sequences=12,
 length=80)`` in both renderer versions (1: the spine's renderer, which the first
 generator also uses; 2: the full renderer). Prints the success AUCs and writes
@@ -32,11 +34,12 @@ from hydra import compose, initialize_config_dir
 from siamtrack.cli._hydra import CONFIG_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
-#: label -> (run name, Hydra overrides). The last row mixes in the first generator's plainer scenes.
+#: label -> (run name, Hydra overrides). The last two rows are options of the full generator.
 GENERATORS = {
     "first generator (data=synthetic_v1)": ("v1", ["data=synthetic_v1"]),
     "full generator (data=synthetic)": ("full", ["data=synthetic"]),
     "full generator + 30% plain scenes": ("full_mix", ["data=synthetic", "data.train.simple_style_prob=0.3"]),
+    "full generator + symmetric poses": ("full_swap", ["data=synthetic", "data.train.swap_prob=0.5"]),
 }
 
 

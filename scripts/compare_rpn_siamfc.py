@@ -183,6 +183,7 @@ def main() -> None:
     record = {"args": {k: str(v) for k, v in vars(args).items()},
               "train_seconds": {"pretrain_siamfc": pre_seconds, "siamfc": fc_seconds, "siamrpn": rpn_seconds},
               "siamrpn_regression_gain": gain, "results": table}
+    args.out.mkdir(parents=True, exist_ok=True)  # nothing trained (both bundles given): not made yet
     (args.out / "results.json").write_text(json.dumps(record, indent=2) + "\n")
     print(f"\nresults in {args.out / 'results.json'}")
 
