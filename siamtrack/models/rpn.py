@@ -72,7 +72,7 @@ def init_output_layer(conv: nn.Conv2d, std: float = 0.01) -> None:
 
     With the default initialisation the first ``loc`` values are of unit scale,
     i.e. random boxes up to ``e`` times their anchor: the smooth-L1 loss starts
-    near 1.4 instead of the ~0.25 of predicting the anchor, and the first ~100
+    near 1.4 instead of the ~0.3 of predicting the anchor, and the first ~100
     steps go into undoing that (measured on the synthetic generator).
     """
     nn.init.normal_(conv.weight, std=std)
