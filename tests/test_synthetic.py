@@ -67,14 +67,11 @@ def test_negative_pairs_lie_outside_the_crop_and_give_all_negative_labels():
 
 
 def test_swap_trades_the_target_poses_of_positive_pairs_only():
-    from siamtrack.data.synthetic import _STREAM, render_frames
+    from siamtrack.data.synthetic import draw_frames
 
     def drawn(swap_prob: float, **kw) -> dict:
         cfg = PairConfig(swap_prob=swap_prob, scale=Effect(1.0, 0.4), aspect=Effect(1.0, 0.4), **SMALL, **kw)
-        for attempt in range(16):
-            out = render_frames(np.random.default_rng([9, 3, _STREAM, attempt]), cfg)
-            if out is not None:
-                return out
+        return draw_frames(9, 3, cfg)[0]
 
     plain, swapped = drawn(0.0, negative_prob=0.0), drawn(1.0, negative_prob=0.0)
     assert np.abs(np.log(plain["box_x"][2:] / plain["box_z"][2:])).max() > 0.1  # the pose changed

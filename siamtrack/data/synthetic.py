@@ -242,6 +242,21 @@ def render_frames(rng: np.random.Generator, cfg: PairConfig) -> dict:
     return {"frames": frames, "box_z": boxes[0], "box_x": boxes[1], "center_x": c2, "negative": negative}
 
 
+def draw_frames(seed: int, index: int, cfg: PairConfig) -> tuple[dict, np.random.Generator]:
+    """The two frames of pair ``index`` of stream ``seed`` (:func:`render_frames`'s dict) and the RNG that drew them.
+
+    Raises:
+        RuntimeError: if the target left a frame in all 16 derived streams.
+    """
+    for attempt in range(16):  # the target may leave a frame: draw again from a derived stream
+        rng = np.random.default_rng([seed, index, _STREAM, attempt])
+        drawn = render_frames(rng, cfg)
+        if drawn is not None:
+            return drawn, rng
+    raise RuntimeError(f"pair {index} of seed {seed}: the target left the frame 16 times; "
+                       f"check frame_size {cfg.frame_size} against target_size {cfg.target_size}")
+
+
 def render_pair(seed: int, index: int, cfg: PairConfig) -> dict[str, np.ndarray]:
     """Render pair ``index`` of stream ``seed``.
 
@@ -251,14 +266,7 @@ def render_pair(seed: int, index: int, cfg: PairConfig) -> dict[str, np.ndarray]
         search-crop pixels (wholly outside the crop for a negative pair), and
         ``negative`` (bool).
     """
-    for attempt in range(16):  # the target may leave a frame: draw again from a derived stream
-        rng = np.random.default_rng([seed, index, _STREAM, attempt])
-        drawn = render_frames(rng, cfg)
-        if drawn is not None:
-            break
-    else:
-        raise RuntimeError(f"pair {index} of seed {seed}: the target left the frame 16 times; "
-                           f"check frame_size {cfg.frame_size} against target_size {cfg.target_size}")
+    drawn, rng = draw_frames(seed, index, cfg)  # the crop and its effects continue the same stream
     frame_z, frame_x = drawn["frames"]
     return crop_pair(frame_z, drawn["box_z"], frame_x, drawn["box_x"], rng, cfg, center_x=drawn["center_x"])
 
