@@ -1,6 +1,7 @@
 """SiamRPN anchors, box encoding and anchor assignment against hand-computed values."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -148,6 +149,26 @@ def test_target_equal_to_the_central_square_anchor_is_positive():
     labels, deltas = assign_targets(ANCHORS, centred(64, 64), AssignConfig(), seeds=[3])
     row = 2 * R * R + 8 * R + 8
     assert labels[0, row] == 1 and torch.allclose(deltas[0, row], torch.zeros(4), atol=1e-6)
+
+
+def test_best_positive_gives_a_target_no_anchor_fits_its_best_anchors():
+    # A 100 x 100 target: each 64^2-area anchor wholly inside it overlaps 4096 / 10000 < pos_iou, the best any can.
+    box = centred(100, 100, dx=3, dy=-5)
+    x0, y0, w, h = box[0].tolist()
+    corners = box_convert(ANCHORS, "cxcywh", "xyxy")
+    inside = (corners[:, 0] >= x0) & (corners[:, 1] >= y0) & (corners[:, 2] <= x0 + w) & (corners[:, 3] <= y0 + h)
+    assert inside[2 * R * R + 8 * R + 8] and 1 < inside.sum() < 100  # the central square anchor among a few
+    plain = AssignConfig(neg_iou=0.6, max_pos=5000, num_samples=10000)
+    labels, _ = assign_targets(ANCHORS, box, plain, seeds=[0])
+    assert (labels == 0).all()  # without the rule the target is all background
+    labels, deltas = assign_targets(ANCHORS, box, replace(plain, best_positive=True), seeds=[0])
+    assert torch.equal(labels[0] == 1, inside) and (labels[0][~inside] == 0).all()
+    target = box_convert(box, "xywh", "cxcywh").expand(int(inside.sum()), 4)
+    assert torch.allclose(decode(deltas[0, inside], ANCHORS[inside]), target, atol=1e-3)
+    # A target some anchor fits is labelled as without the rule.
+    fits = centred(64, 64)
+    assert torch.equal(assign_targets(ANCHORS, fits, replace(plain, best_positive=True), seeds=[0])[0],
+                       assign_targets(ANCHORS, fits, plain, seeds=[0])[0])
 
 
 def test_sampling_caps_positives_and_total():

@@ -20,6 +20,10 @@ model:
       neg_iou: 0.6            # no ignore band: with 0.3 the square anchor on a 2:1 or 3:1 target
                               # (IoU 0.55, 0.40) is never a negative, so nothing teaches the classifier
                               # aspect (300 steps: aspect-clip IoU 0.360 -> 0.379)
+      best_positive: true     # a target no anchor fits to 0.6 (27 % of this recipe's positive pairs) gets
+                              # its best anchor positive instead of being all background; without it the
+                              # classifier scores a target ~2x off the anchor size near 0, so the tracker
+                              # cannot follow a shrinking target (300 steps: 0.381 -> 0.435)
 optim:
   lr_end: 1.0e-3              # the default 1e-5 stalls the RPN loss after ~200 steps
 trainer:

@@ -29,6 +29,8 @@ task:
                           # experiment=siamrpn labels every anchor: 0.49)
     neg_pair_samples: 16  # negatives per negative pair (batch["negative"])
     neg_pair_radius: 3    # ... drawn within this many cells of the projected target
+    best_positive: false  # also the best-overlapping anchor of each target (Faster R-CNN); without it
+                          # a target no anchor fits to pos_iou has no positive (experiment=siamrpn: true)
   reg_weight: 1.2         # lambda in L = L_cls + lambda * L_reg
   reg_loss: smooth_l1     # smooth_l1 (eq. 13) | l1 (pysot)
   sigma: 3.0              # smooth-L1 sigma: quadratic for |x| < 1 / sigma^2

@@ -189,6 +189,12 @@ class AssignConfig:
         neg_pair_radius: A negative pair's negatives are anchors whose cell lies
             within this many cells (Chebyshev) of the projected target centre —
             the hard negatives where a distractor would be mistaken for it.
+        best_positive: Also make each target's best-overlapping anchor(s)
+            positive (Faster R-CNN's first rule; pysot has no such rule). Without it a
+            target whose size or shape no anchor fits to ``pos_iou`` (with the
+            single 64² scale, one more than ~25 % larger or smaller) has no
+            positive at all: its pair teaches no regression, and every anchor on
+            it below ``neg_iou`` is trained as background.
     """
 
     pos_iou: float = 0.6
@@ -197,6 +203,7 @@ class AssignConfig:
     num_samples: int = 64
     neg_pair_samples: int = 16
     neg_pair_radius: int = 3
+    best_positive: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.neg_iou <= self.pos_iou <= 1.0:
@@ -234,8 +241,9 @@ def assign_targets(anchors: torch.Tensor, boxes: torch.Tensor, cfg: AssignConfig
                    negative: torch.Tensor | None = None, stride: int = 8) -> tuple[torch.Tensor, torch.Tensor]:
     """Labels and regression targets of every anchor for a batch of pairs.
 
-    Positive pair: IoU ``> pos_iou`` → candidate positive, ``< neg_iou`` →
-    candidate negative, others ignored; then at most ``max_pos`` positives and
+    Positive pair: IoU ``> pos_iou`` (or, with ``cfg.best_positive``, the
+    pair's highest IoU, if above 0) → candidate positive, other anchors with
+    IoU ``< neg_iou`` → candidate negative, others ignored; then at most ``max_pos`` positives and
     ``num_samples − max_pos`` negatives are kept at random, the rest ignored.
     Negative pair (the search crop shows no target): only negatives, the
     ``neg_pair_samples`` drawn among anchors within ``neg_pair_radius`` cells of
@@ -279,8 +287,11 @@ def assign_targets(anchors: torch.Tensor, boxes: torch.Tensor, cfg: AssignConfig
             near = ((anchors[:, :2] - where).abs() <= window).all(1)
             labels[i, _sample(near, cfg.neg_pair_samples, gen)] = 0
             continue
-        pos = _sample(iou[i] > cfg.pos_iou, cfg.max_pos, gen)
-        neg = _sample(iou[i] < cfg.neg_iou, cfg.num_samples - cfg.max_pos, gen)
+        candidates = iou[i] > cfg.pos_iou
+        if cfg.best_positive and iou[i].max() > 0:
+            candidates |= iou[i] >= iou[i].max() - 1e-6  # ties up to float rounding (equal-area anchors)
+        pos = _sample(candidates, cfg.max_pos, gen)
+        neg = _sample((iou[i] < cfg.neg_iou) & ~candidates, cfg.num_samples - cfg.max_pos, gen)
         labels[i, pos] = 1
         labels[i, neg] = 0
     deltas = encode(targets[:, None, :], anchors[None])
