@@ -8,7 +8,8 @@ FPS on the sequences tagged ``aspect_change`` and on all of them.
 SiamRPN trains with its recipe, ``experiment=siamrpn`` (the wide search-crop
 shift, stronger scale and aspect changes between the frames so the regression
 sees sizes to learn, target poses swapped between the frames in half the
-pairs, every anchor labelled with no IoU ignore band, a gradient-norm clip); SiamFC with
+pairs, every anchor labelled with no IoU ignore band and each target's best anchor
+positive, a gradient-norm clip); SiamFC with
 the data defaults. Both end their learning rate at ``--lr-end``.
 
 With ``--pretrain-steps P`` both start from one shared SiamFC stage of ``P``

@@ -23,7 +23,8 @@ model:
       best_positive: true     # a target no anchor fits to 0.6 (27 % of this recipe's positive pairs) gets
                               # its best anchor positive instead of being all background; without it the
                               # classifier scores a target ~2x off the anchor size near 0, so the tracker
-                              # cannot follow a shrinking target (300 steps: 0.381 -> 0.435)
+                              # cannot follow a shrinking target (300 steps, aspect clips of
+                              # benchmark seeds 2-3: 0.381 -> 0.435)
 optim:
   lr_end: 1.0e-3              # the default 1e-5 stalls the RPN loss after ~200 steps
 trainer:
