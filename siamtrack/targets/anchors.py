@@ -243,8 +243,9 @@ def assign_targets(anchors: torch.Tensor, boxes: torch.Tensor, cfg: AssignConfig
 
     Positive pair: IoU ``> pos_iou`` (or, with ``cfg.best_positive``, the
     pair's highest IoU, if above 0) → candidate positive, other anchors with
-    IoU ``< neg_iou`` → candidate negative, others ignored; then at most ``max_pos`` positives and
-    ``num_samples − max_pos`` negatives are kept at random, the rest ignored.
+    IoU ``< neg_iou`` → candidate negative, others ignored; then at most
+    ``max_pos`` positives and ``num_samples − max_pos`` negatives are kept at
+    random, the rest ignored.
     Negative pair (the search crop shows no target): only negatives, the
     ``neg_pair_samples`` drawn among anchors within ``neg_pair_radius`` cells of
     the box centre (where the target is projected to be) or, when the box
