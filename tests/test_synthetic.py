@@ -9,7 +9,7 @@ from torch.utils.data import DataLoader
 
 from siamtrack.data.augment import Effect
 from siamtrack.data.sequences import ATTRIBUTES, ATTRIBUTES_V2, render_sequence, synthetic_benchmark
-from siamtrack.data.synthetic import PairConfig, SyntheticPairs, render_pair
+from siamtrack.data.synthetic import PairConfig, SyntheticPairs, draw_frames, render_pair
 from siamtrack.data.synthetic_v1 import PairConfigV1, SyntheticPairsV1, render_pair_v1
 from siamtrack.engine.sampler import StepBatchSampler
 from siamtrack.targets.score_maps import score_map_labels
@@ -67,8 +67,6 @@ def test_negative_pairs_lie_outside_the_crop_and_give_all_negative_labels():
 
 
 def test_swap_trades_the_target_poses_of_positive_pairs_only():
-    from siamtrack.data.synthetic import draw_frames
-
     def drawn(swap_prob: float, **kw) -> dict:
         cfg = PairConfig(swap_prob=swap_prob, scale=Effect(1.0, 0.4), aspect=Effect(1.0, 0.4), **SMALL, **kw)
         return draw_frames(9, 3, cfg)[0]

@@ -289,8 +289,9 @@ def assign_targets(anchors: torch.Tensor, boxes: torch.Tensor, cfg: AssignConfig
             labels[i, _sample(near, cfg.neg_pair_samples, gen)] = 0
             continue
         candidates = iou[i] > cfg.pos_iou
-        if cfg.best_positive and iou[i].max() > 0:
-            candidates |= iou[i] >= iou[i].max() - 1e-6  # ties up to float rounding (equal-area anchors)
+        best = iou[i].max()
+        if cfg.best_positive and best > 0:
+            candidates |= iou[i] >= best - 1e-6  # ties up to float rounding (equal-area anchors)
         pos = _sample(candidates, cfg.max_pos, gen)
         neg = _sample((iou[i] < cfg.neg_iou) & ~candidates, cfg.num_samples - cfg.max_pos, gen)
         labels[i, pos] = 1
