@@ -3,9 +3,10 @@
 Trains the same half-width SiamFC with the same budget (seeds, steps, schedule)
 on each row of :data:`GENERATORS`: ``data=synthetic_v1`` (the spine's first
 generator), ``data=synthetic`` (the full generator), the full generator
-with 30 % of its scenes in the first generator's plainer style and the full
+with 30 % of its scenes in the first generator's plainer style, the full
 generator with half its target poses swapped between the frames
-(``swap_prob``); exports the bundles and evaluates them, plus NCC
+(``swap_prob``) and the full generator with each search crop sized from its
+own box (``search_scale_from=search``); exports the bundles and evaluates them, plus NCC
 template matching, one-pass on ``synthetic_benchmark(seed=1, num_sequences=12,
 length=80)`` in both renderer versions (1: the spine's renderer, which the first
 generator also uses; 2: the full renderer). Prints the success AUCs and writes
@@ -34,12 +35,14 @@ from hydra import compose, initialize_config_dir
 from siamtrack.cli._hydra import CONFIG_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
-#: label -> (run name, Hydra overrides). The last two rows are options of the full generator.
+#: label -> (run name, Hydra overrides). The last three rows are options of the full generator.
 GENERATORS = {
     "first generator (data=synthetic_v1)": ("v1", ["data=synthetic_v1"]),
     "full generator (data=synthetic)": ("full", ["data=synthetic"]),
     "full generator + 30% plain scenes": ("full_mix", ["data=synthetic", "data.train.simple_style_prob=0.3"]),
     "full generator + symmetric poses": ("full_swap", ["data=synthetic", "data.train.swap_prob=0.5"]),
+    "full generator, search crop sized from its own box": ("full_own", ["data=synthetic",
+                                                           "data.train.search_scale_from=search"]),
 }
 
 

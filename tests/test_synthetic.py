@@ -7,7 +7,7 @@ import pytest
 import torch
 from torch.utils.data import DataLoader
 
-from siamtrack.data.augment import Effect
+from siamtrack.data.augment import Effect, crop_pair
 from siamtrack.data.sequences import ATTRIBUTES, ATTRIBUTES_V2, render_sequence, synthetic_benchmark
 from siamtrack.data.synthetic import PairConfig, SyntheticPairs, draw_frames, render_pair
 from siamtrack.data.synthetic_v1 import PairConfigV1, SyntheticPairsV1, render_pair_v1
@@ -112,6 +112,26 @@ def test_ddp_ranks_draw_different_pairs():
     assert not set(idx[0]) & set(idx[1])
     images = {r: {digest(ds[i]["search"]) for i in idx[r]} for r in range(2)}
     assert not images[0] & images[1]
+
+
+def test_search_scale_from_picks_the_box_that_sizes_the_search_crop():
+    frame = np.full((320, 320, 3), 90, np.uint8)
+    box_z, box_x = np.array([100.0, 100, 40, 40]), np.array([120.0, 110, 60, 60])
+    rng = np.random.default_rng(0)
+    cfg = dict(shift=0.0, stretch=0.0, **ALL_OFF)
+    # exemplar: s_z = sqrt(80 · 80) = 80, s_x = 80 · 255/127, so the 60 px target is 60 · 127/80 px in the crop
+    kept = crop_pair(frame, box_z, frame, box_x, rng, PairConfig(**cfg))["box"]
+    np.testing.assert_allclose(kept[2:], [95.25, 95.25], rtol=1e-9)
+    # search: s_x from the 60 px box (s_z 120), so the target is 60 · 127/120 = 63.5 px, as in the exemplar
+    own = crop_pair(frame, box_z, frame, box_x, rng, PairConfig(search_scale_from="search", **cfg))["box"]
+    np.testing.assert_allclose(own[2:], [63.5, 63.5], rtol=1e-9)
+    np.testing.assert_allclose(own[:2] + own[2:] / 2, [127.5, 127.5], atol=1e-9)  # still centred on the target
+    # a negative has no search box: the exemplar's sizes the crop either way
+    neg = crop_pair(frame, box_z, frame, None, rng, PairConfig(search_scale_from="search", **cfg),
+                    center_x=np.array([200.0, 200.0]))["box"]
+    np.testing.assert_allclose(neg[2:], [63.5, 63.5], rtol=1e-9)
+    with pytest.raises(ValueError, match="search_scale_from"):
+        PairConfig(search_scale_from="target")
 
 
 def test_unknown_options_are_rejected_with_the_valid_names():

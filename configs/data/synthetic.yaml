@@ -20,6 +20,7 @@ train:
   clutter: [4, 14]              # clutter objects in the background
   shift: 8.0                    # target offset from the search-crop centre, +-px (SiamFC 4-8, SiamRPN-style 64)
   stretch: 0.05                 # max relative stretch of the search crop (SiamFC: 0.05)
+  search_scale_from: exemplar   # box that sizes the search crop: exemplar (scale change visible) | search (SiamFC)
   motion: {prob: 1.0, strength: 0.3}        # target motion in the scene, std in target sizes
   camera: {prob: 1.0, strength: 6.0}        # background motion, std in px
   scale: {prob: 0.8, strength: 0.12}        # std of log scale change

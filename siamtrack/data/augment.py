@@ -91,12 +91,22 @@ class CropOptions(Protocol):
     context: float
     shift: float
     stretch: float
+    search_scale_from: str
     illumination: Effect
     blur: Effect
     noise: Effect
     jpeg: Effect
     grayscale_prob: float
     exemplar_effects: float
+
+
+SEARCH_SCALE_SOURCES = ("exemplar", "search")
+
+
+def check_search_scale_from(value: str) -> None:
+    """Raise ``ValueError`` unless ``value`` names a box :func:`crop_pair` can size the search crop from."""
+    if value not in SEARCH_SCALE_SOURCES:
+        raise ValueError(f"search_scale_from must be one of {list(SEARCH_SCALE_SOURCES)}, got {value!r}")
 
 
 def negative_box(w: float, h: float, search_size: int) -> np.ndarray:
@@ -141,8 +151,13 @@ def crop_pair(frame_z: np.ndarray, box_z: np.ndarray, frame_x: np.ndarray, box_x
               rng: np.random.Generator, cfg: CropOptions, center_x: np.ndarray | None = None) -> dict[str, Any]:
     """Exemplar and search crops with SiamFC context, shift/stretch jitter and degradations.
 
-    The search crop is sized from the exemplar's box, as at tracking time, so
-    a scale change between the frames stays visible to the network.
+    ``cfg.search_scale_from`` says which box sizes the search crop:
+    ``"exemplar"``, as at tracking time, so a scale change between the frames
+    stays visible to the network (a box regressor, SiamRPN, learns to measure
+    it); or ``"search"``, the search frame's own box, as SiamFC trains
+    (siamfc-pytorch, SiamDW): the target has the same size in both crops up to
+    the ``stretch`` jitter, so the score peaks at the matching scale and a
+    scale pyramid can tell the scales apart. Negatives always use the exemplar's.
 
     Args:
         frame_z: ``[H, W, 3]`` uint8 exemplar frame.
@@ -161,6 +176,8 @@ def crop_pair(frame_z: np.ndarray, box_z: np.ndarray, frame_x: np.ndarray, box_x
     z_size, x_size = cfg.exemplar_size, cfg.search_size
     s_z, s_x = geometry.context_sizes(box_z[2], box_z[3], cfg.context, z_size, x_size)
     exemplar = geometry.crop_square(frame_z, tuple(geometry.box_center(box_z)), s_z, z_size)
+    if cfg.search_scale_from == "search" and box_x is not None:
+        s_x = geometry.context_sizes(box_x[2], box_x[3], cfg.context, z_size, x_size)[1]
     s_x *= 1.0 + rng.uniform(-cfg.stretch, cfg.stretch)
     shift = rng.uniform(-cfg.shift, cfg.shift, 2) * s_x / x_size
     base = geometry.box_center(box_x) if box_x is not None else np.asarray(center_x, np.float64)

@@ -18,7 +18,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from siamtrack.data.augment import Effect, crop_pair, normalise_options
+from siamtrack.data.augment import Effect, check_search_scale_from, crop_pair, normalise_options
 from siamtrack.data.readers import LoadReport, load_dataset
 from siamtrack.data.sequence import Sequence
 from siamtrack.data.synthetic import PairConfig, pair_to_item
@@ -46,6 +46,7 @@ class RealPairConfig:
         min_cover: GOT-10k: frames with ``cover.label`` below this (0-8) count as absent.
         shift: Translation jitter of the search-crop centre, ``±shift`` crop pixels.
         stretch: Relative stretch jitter of the search crop side.
+        search_scale_from: As :class:`~siamtrack.data.synthetic.PairConfig`.
         illumination: As :class:`~siamtrack.data.synthetic.PairConfig`.
         blur: As :class:`~siamtrack.data.synthetic.PairConfig`.
         noise: As :class:`~siamtrack.data.synthetic.PairConfig`.
@@ -65,6 +66,7 @@ class RealPairConfig:
     min_cover: int = 1
     shift: float = 8.0
     stretch: float = 0.05
+    search_scale_from: str = "exemplar"
     illumination: Effect = _fx(0.3, 0.15)
     blur: Effect = _fx(0.15, 0.6)
     noise: Effect = _fx(0.1, 4.0)
@@ -72,6 +74,9 @@ class RealPairConfig:
     grayscale_prob: float = 0.05
     exemplar_effects: float = 0.3
     negative_prob: float = 0.0
+
+    def __post_init__(self) -> None:
+        check_search_scale_from(self.search_scale_from)
 
 
 #: Options of the synthetic generator that real-data pairs do not have.

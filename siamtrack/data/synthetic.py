@@ -32,7 +32,7 @@ import torch
 from torch.utils.data import Dataset
 
 from siamtrack.data import render, scene
-from siamtrack.data.augment import Effect, crop_pair, log_uniform, normalise_options
+from siamtrack.data.augment import Effect, check_search_scale_from, crop_pair, log_uniform, normalise_options
 from siamtrack.data.render import paste, sprite_matrix
 
 _STREAM = 2  # the full generator's stream tag, distinct from the first generator's (seed, i)
@@ -60,6 +60,14 @@ class PairConfig:
         shift: Translation of the target from the search-crop centre: uniform in
             ``±shift`` crop pixels per axis (SiamFC: 4-8; SiamRPN-style: 64).
         stretch: Maximum relative stretch of the search crop side (SiamFC: 0.05).
+        search_scale_from: Which box sizes the search crop: ``"exemplar"``
+            (the scale change between the frames stays visible, as at
+            tracking time: what a box regressor learns from) or ``"search"``
+            (the target has the same size in both crops, as siamfc-pytorch
+            trains); see :func:`~siamtrack.data.augment.crop_pair`. The
+            default keeps the change visible: SiamFC trained with ``"search"``
+            tracked worse at the demo budget (``scripts/compare_generators.py``,
+            3 seeds: AUC 0.639 → 0.618 on the v1 benchmark, 0.538 → 0.528 on v2).
         motion: Target motion in the scene between frames; strength: std in target sizes.
         camera: Camera (background) motion; strength: std in pixels.
         scale: Scale change; strength: std of the log scale.
@@ -108,6 +116,7 @@ class PairConfig:
     clutter: tuple[int, int] = (4, 14)
     shift: float = 8.0
     stretch: float = 0.05
+    search_scale_from: str = "exemplar"
     motion: Effect = _fx(1.0, 0.3)
     camera: Effect = _fx(1.0, 6.0)
     scale: Effect = _fx(0.8, 0.12)
@@ -127,6 +136,9 @@ class PairConfig:
     negative_prob: float = 0.1
     negative_distractor_prob: float = 0.6
     bank_seed: int = 0
+
+    def __post_init__(self) -> None:
+        check_search_scale_from(self.search_scale_from)
 
 
 def _inside_frame(center: np.ndarray, frame_size: tuple[int, int]) -> bool:
