@@ -43,6 +43,8 @@ GENERATORS = {
     "full generator + symmetric poses": ("full_swap", ["data=synthetic", "data.train.swap_prob=0.5"]),
     "full generator, search crop sized from its own box": ("full_own", ["data=synthetic",
                                                            "data.train.search_scale_from=search"]),
+    "full generator, effects faded in over the first half": ("full_curr", ["data=synthetic",
+                                                              "data.train.curriculum=0.5"]),
 }
 
 

@@ -9,7 +9,7 @@ from torch.utils.data import DataLoader
 
 from siamtrack.data.augment import Effect, crop_pair
 from siamtrack.data.sequences import ATTRIBUTES, ATTRIBUTES_V2, render_sequence, synthetic_benchmark
-from siamtrack.data.synthetic import PairConfig, SyntheticPairs, draw_frames, render_pair
+from siamtrack.data.synthetic import CURRICULUM_EFFECTS, PairConfig, SyntheticPairs, draw_frames, render_pair
 from siamtrack.data.synthetic_v1 import PairConfigV1, SyntheticPairsV1, render_pair_v1
 from siamtrack.engine.sampler import StepBatchSampler
 from siamtrack.targets.score_maps import score_map_labels
@@ -132,6 +132,31 @@ def test_search_scale_from_picks_the_box_that_sizes_the_search_crop():
     np.testing.assert_allclose(neg[2:], [63.5, 63.5], rtol=1e-9)
     with pytest.raises(ValueError, match="search_scale_from"):
         PairConfig(search_scale_from="target")
+
+
+def test_curriculum_fades_effects_and_negatives_in_over_its_share_of_training():
+    kw = dict(seed=5, length=8, curriculum=0.5, negative_prob=0.3, **SMALL)
+    ds = SyntheticPairs(**kw)
+    assert ds.wants_progress and not SyntheticPairs(**SMALL).wants_progress
+    # at the start: the pair of a generator whose faded effects and negatives are off
+    hard = {name: getattr(ds.config, name) for name in CURRICULUM_EFFECTS}
+    easy = SyntheticPairs(**{**kw, "curriculum": 0.0, "negative_prob": 0.0},
+                          **{name: Effect(0.0, e.strength) for name, e in hard.items()})
+    # halfway through the ramp: every probability at half its value
+    half = SyntheticPairs(**{**kw, "curriculum": 0.0, "negative_prob": 0.15},
+                          **{name: Effect(e.prob / 2, e.strength) for name, e in hard.items()})
+    for i in range(4):
+        for key, reference in (((i, 0.0), easy[i]), ((i, 0.25), half[i]), ((i, 0.5), ds[i]), ((i, 0.9), ds[i])):
+            item = ds[key]
+            assert all(torch.equal(item[k], reference[k]) for k in item), (i, key)
+    assert any(not torch.equal(ds[(i, 0.0)]["search"], ds[i]["search"]) for i in range(4))
+    # the sampler carries the progress with each index, and the indices are those of a plain run
+    plain = list(StepBatchSampler(8, 2, 0, 1, 4))
+    with_progress = list(StepBatchSampler(8, 2, 0, 1, 4, with_progress=True))
+    assert [[i for i, _ in batch] for batch in with_progress] == plain
+    assert [{p for _, p in batch} for batch in with_progress] == [{0.25}, {0.5}, {0.75}]
+    with pytest.raises(ValueError, match="curriculum"):
+        PairConfig(curriculum=1.5)
 
 
 def test_unknown_options_are_rejected_with_the_valid_names():

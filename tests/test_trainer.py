@@ -16,15 +16,16 @@ def weights(trainer):
     return {k: v.clone() for k, v in trainer.task.modules()["model"].state_dict().items()}
 
 
-def test_resumed_run_equals_uninterrupted_run(tmp_path):
-    full = build_trainer(compose_train(), tmp_path / "full")
+@pytest.mark.parametrize("extra", [(), ("data.train.curriculum=1.0",)], ids=["plain", "curriculum"])
+def test_resumed_run_equals_uninterrupted_run(tmp_path, extra):
+    full = build_trainer(compose_train(*extra), tmp_path / "full")
     full.fit()
     assert sorted(p.name for p in (tmp_path / "full/checkpoints").iterdir()) == [
         "step_00000002.pt", "step_00000004.pt"]
     # A fresh process picks up the step-2 checkpoint and trains the remaining 2 steps.
     (tmp_path / "resumed/checkpoints").mkdir(parents=True)
     shutil.copy(tmp_path / "full/checkpoints/step_00000002.pt", tmp_path / "resumed/checkpoints")
-    resumed = build_trainer(compose_train("trainer.resume=auto"), tmp_path / "resumed")
+    resumed = build_trainer(compose_train("trainer.resume=auto", *extra), tmp_path / "resumed")
     result = resumed.fit()
     assert result["step"] == 4
     a, b = weights(full), weights(resumed)
@@ -33,6 +34,17 @@ def test_resumed_run_equals_uninterrupted_run(tmp_path):
     # ...and differs from a run that did not train the last two steps
     half = load_checkpoint(tmp_path / "full/checkpoints/step_00000002.pt")["modules"]["model"]
     assert any(not torch.allclose(half[k].float(), a[k].float()) for k in a if a[k].is_floating_point())
+
+
+def test_curriculum_reaches_the_data_through_the_trainer(tmp_path):
+    # With curriculum=1 every step's pairs are easier than the bare-index items, so the weights differ.
+    plain = build_trainer(compose_train("trainer.max_steps=2"), tmp_path / "plain")
+    eased = build_trainer(compose_train("trainer.max_steps=2", "data.train.curriculum=1.0"), tmp_path / "eased")
+    assert eased.train_set.wants_progress and not plain.train_set.wants_progress
+    plain.fit()
+    eased.fit()
+    a, b = weights(plain), weights(eased)
+    assert any(not torch.equal(a[k], b[k]) for k in a if a[k].is_floating_point())
 
 
 def test_checkpoint_holds_plain_data(tmp_path):

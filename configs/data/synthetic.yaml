@@ -40,6 +40,7 @@ train:
   negative_prob: 0.1            # search crop without the target (box placed outside the crop, negative=1)
   negative_distractor_prob: 0.6 # a negative's crop centred on a look-alike
   bank_seed: 0
+  curriculum: 0.0               # share of training over which effects and negatives fade in from 0 (0: off)
 val:
   _target_: siamtrack.data.synthetic.SyntheticPairs
   seed: ${data.val_seed}

@@ -24,7 +24,7 @@ The spine's first generator lives on, unchanged, in
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -105,6 +105,14 @@ class PairConfig:
         negative_prob: Chance of a negative pair (target absent from the search crop).
         negative_distractor_prob: Chance that a negative's crop is centred on a distractor.
         bank_seed: Seed of the texture bank.
+        curriculum: Share of training over which the pairs get harder: the
+            probabilities of :data:`CURRICULUM_EFFECTS` and ``negative_prob``
+            ramp linearly from 0 at the first step to their set values at
+            this fraction of ``max_steps`` (target and camera motion stay on
+            throughout). ``0``: off, every item at full difficulty. Needs the
+            trainer's step with each index (:class:`SyntheticPairs` asks for
+            it through ``wants_progress``); items fetched by a bare index
+            (validation, previews) are at full difficulty.
     """
 
     exemplar_size: int = 127
@@ -136,9 +144,32 @@ class PairConfig:
     negative_prob: float = 0.1
     negative_distractor_prob: float = 0.6
     bank_seed: int = 0
+    curriculum: float = 0.0
 
     def __post_init__(self) -> None:
         check_search_scale_from(self.search_scale_from)
+        if not 0.0 <= float(self.curriculum) <= 1.0:
+            raise ValueError(f"curriculum is a share of training in [0, 1], got {self.curriculum}")
+
+
+#: The effects a curriculum fades in (every :class:`Effect` but the target's and the camera's motion).
+CURRICULUM_EFFECTS = ("scale", "aspect", "rotation", "deformation", "occlusion", "distractors",
+                      "illumination", "blur", "noise", "jpeg")
+
+
+def at_progress(cfg: PairConfig, progress: float) -> PairConfig:
+    """``cfg`` as its curriculum has it at ``progress`` (share of training done, ``0 ≤ progress < 1``).
+
+    The probabilities of :data:`CURRICULUM_EFFECTS` and ``negative_prob`` are
+    scaled by ``min(1, progress / cfg.curriculum)``; strengths stay. The
+    scene and the target are drawn before any effect, so item ``i`` keeps
+    them whatever the progress.
+    """
+    if cfg.curriculum <= 0 or progress >= cfg.curriculum:
+        return cfg
+    factor = max(0.0, progress) / cfg.curriculum
+    faded = {name: Effect(getattr(cfg, name).prob * factor, getattr(cfg, name).strength) for name in CURRICULUM_EFFECTS}
+    return replace(cfg, negative_prob=cfg.negative_prob * factor, **faded)
 
 
 def _inside_frame(center: np.ndarray, frame_size: tuple[int, int]) -> bool:
@@ -321,13 +352,20 @@ class SyntheticPairs(Dataset):
         self.seed = int(seed)
         self.length = int(length)
 
+    @property
+    def wants_progress(self) -> bool:
+        """Whether items depend on training progress (a curriculum): the trainer then passes ``(index, progress)``."""
+        return self.config.curriculum > 0
+
     def __len__(self) -> int:
         return self.length
 
-    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+    def __getitem__(self, key: int | tuple[int, float]) -> dict[str, torch.Tensor]:
+        """Pair ``key``: an index, or ``(index, progress)`` with the share of training done (see ``curriculum``)."""
+        index, progress = key if isinstance(key, tuple) else (key, 1.0)
         if not 0 <= index < self.length:
             raise IndexError(f"index {index} out of range for {self.length} pairs")
-        return pair_to_item(render_pair(self.seed, int(index), self.config))
+        return pair_to_item(render_pair(self.seed, int(index), at_progress(self.config, float(progress))))
 
 
 def worker_init(_worker_id: int) -> None:

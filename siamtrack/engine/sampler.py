@@ -8,7 +8,7 @@ import numpy as np
 from torch.utils.data import Sampler
 
 
-class StepBatchSampler(Sampler[list[int]]):
+class StepBatchSampler(Sampler[list]):
     """Yields the index batches for steps ``start_step .. max_steps - 1``.
 
     Global sample ``g = t · batch_size + j`` is position ``g mod length`` of
@@ -24,15 +24,21 @@ class StepBatchSampler(Sampler[list[int]]):
         max_steps: One past the last step.
         rank: This process's rank; ranks take interleaved slices of each batch.
         world_size: Number of processes sharing a global batch.
+        with_progress: Yield ``(index, t / max_steps)`` pairs instead of bare
+            indices, for datasets whose items depend on how far training is
+            (a curriculum: ``SyntheticPairs.wants_progress``). The progress is
+            a function of the step alone, so a resumed run still sees exactly
+            the batches of an uninterrupted one.
     """
 
     def __init__(self, length: int, batch_size: int, seed: int, start_step: int, max_steps: int,
-                 rank: int = 0, world_size: int = 1):
+                 rank: int = 0, world_size: int = 1, with_progress: bool = False):
         if batch_size % world_size:
             raise ValueError(f"batch size {batch_size} is not divisible by world size {world_size}")
         self.length, self.batch_size, self.seed = length, batch_size, seed
         self.start_step, self.max_steps = start_step, max_steps
         self.rank, self.world_size = rank, world_size
+        self.with_progress = with_progress
         self._perm_epoch, self._perm = -1, np.empty(0, np.int64)
 
     def __len__(self) -> int:
@@ -45,7 +51,8 @@ class StepBatchSampler(Sampler[list[int]]):
             self._perm_epoch = epoch
         return int(self._perm[g % self.length])
 
-    def __iter__(self) -> Iterator[list[int]]:
+    def __iter__(self) -> Iterator[list[int] | list[tuple[int, float]]]:
         for t in range(self.start_step, self.max_steps):
             base = t * self.batch_size
-            yield [self._index(base + j) for j in range(self.rank, self.batch_size, self.world_size)]
+            batch = [self._index(base + j) for j in range(self.rank, self.batch_size, self.world_size)]
+            yield [(i, t / self.max_steps) for i in batch] if self.with_progress else batch

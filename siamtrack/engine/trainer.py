@@ -401,7 +401,8 @@ class Trainer:
         if initial:
             self._log_val(initial, None)
         sampler = StepBatchSampler(len(self.train_set), cfg.batch_size, self.seed, self.step, cfg.max_steps,
-                                   rank=self.dist.rank, world_size=self.dist.world_size)
+                                   rank=self.dist.rank, world_size=self.dist.world_size,
+                                   with_progress=bool(getattr(self.train_set, "wants_progress", False)))
         loader = DataLoader(self.train_set, batch_sampler=sampler, num_workers=cfg.num_workers,
                             worker_init_fn=worker_init if cfg.num_workers else None,
                             # fork after cv2/OpenMP thread pools exist can deadlock the worker
