@@ -89,6 +89,22 @@ def test_mixture_follows_its_weights_and_is_deterministic():
         MixedPairs({"a": {"wieght": 1.0, "dataset": a}})
 
 
+def test_mixture_forwards_the_training_progress_to_a_source_with_a_curriculum():
+    small = dict(length=50, frame_size=(160, 160), target_size=(16.0, 40.0), clutter=(1, 3))
+    eased, plain = SyntheticPairs(seed=0, curriculum=0.5, **small), SyntheticPairs(seed=1, **small)
+    mix = MixedPairs({"eased": {"weight": 1.0, "dataset": eased}, "plain": {"weight": 1.0, "dataset": plain}},
+                     seed=0, length=100, verbose=False)
+    assert mix.wants_progress and not MixedPairs({"p": {"weight": 1.0, "dataset": plain}}, verbose=False).wants_progress
+    by_source = {}
+    for i in range(100):
+        by_source.setdefault(mix.source_of(i)[0], i)
+    k_eased, k_plain = by_source[0], by_source[1]
+    j = mix.source_of(k_eased)[1]
+    assert torch.equal(mix[(k_eased, 0.0)]["search"], eased[(j, 0.0)]["search"])
+    assert not torch.equal(mix[(k_eased, 0.0)]["search"], mix[k_eased]["search"])
+    assert torch.equal(mix[(k_plain, 0.0)]["search"], mix[k_plain]["search"])  # no curriculum: progress unused
+
+
 def test_mix_config_leaves_out_sources_without_a_root(tmp_path, capsys):
     from hydra.utils import instantiate
 

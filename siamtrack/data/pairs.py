@@ -257,6 +257,11 @@ class MixedPairs(Dataset):
         if verbose:
             print("mix: " + ", ".join(f"{n} {w:.0%}" for n, w in zip(self.names, self.weights)), flush=True)
 
+    @property
+    def wants_progress(self) -> bool:
+        """Whether a source has a curriculum: the trainer then passes ``(index, progress)``, forwarded to it."""
+        return any(getattr(ds, "wants_progress", False) for ds in self.datasets)
+
     def __len__(self) -> int:
         return self.length
 
@@ -266,11 +271,14 @@ class MixedPairs(Dataset):
         k = int(rng.choice(len(self.datasets), p=self.weights))
         return k, int(rng.integers(len(self.datasets[k])))
 
-    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+    def __getitem__(self, key: int | tuple[int, float]) -> dict[str, torch.Tensor]:
+        """Pair ``key``: an index, or ``(index, progress)`` (the progress goes to sources with a curriculum)."""
+        index, progress = key if isinstance(key, tuple) else (key, None)
         if not 0 <= index < self.length:
             raise IndexError(f"index {index} out of range for {self.length} pairs")
         k, j = self.source_of(int(index))
-        item = self.datasets[k][j]
+        source = self.datasets[k]
+        item = source[(j, progress)] if progress is not None and getattr(source, "wants_progress", False) else source[j]
         item.setdefault("negative", torch.tensor(False))
         return item
 
