@@ -110,8 +110,8 @@ class PairConfig:
             ramp linearly from 0 at the first step to their set values at
             this fraction of ``max_steps`` (target and camera motion stay on
             throughout). ``0``: off, every item at full difficulty. Needs the
-            trainer's step with each index (:class:`SyntheticPairs` asks for
-            it through ``wants_progress``); items fetched by a bare index
+            training progress with each index (:class:`SyntheticPairs` asks
+            the trainer for it through ``wants_progress``); items fetched by a bare index
             (validation, previews) are at full difficulty.
     """
 
