@@ -109,10 +109,13 @@ class PairConfig:
             probabilities of :data:`CURRICULUM_EFFECTS` and ``negative_prob``
             ramp linearly from 0 at the first step to their set values at
             this fraction of ``max_steps`` (target and camera motion stay on
-            throughout). ``0``: off, every item at full difficulty. Needs the
-            training progress with each index (:class:`SyntheticPairs` asks
-            the trainer for it through ``wants_progress``); items fetched by a bare index
-            (validation, previews) are at full difficulty.
+            throughout). ``0``: off, every item at full difficulty. Needs
+            the training progress with each index (:class:`SyntheticPairs`
+            asks the trainer for it through ``wants_progress``); items fetched
+            by a bare index (validation, previews) are at full difficulty. Off
+            by default: SiamFC did not gain from it at the demo budget
+            (``scripts/compare_generators.py``, 3 seeds, ``curriculum=0.5``:
+            AUC 0.639 → 0.619 on the v1 benchmark, 0.538 → 0.545 on v2).
     """
 
     exemplar_size: int = 127
