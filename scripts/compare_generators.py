@@ -5,10 +5,11 @@ on each row of :data:`GENERATORS`: ``data=synthetic_v1`` (the spine's first
 generator), ``data=synthetic`` (the full generator), the full generator
 with 30 % of its scenes in the first generator's plainer style, the full
 generator with half its target poses swapped between the frames
-(``swap_prob``) and the full generator with each search crop sized from its
-own box (``search_scale_from=search``); exports the bundles and evaluates them, plus NCC
-template matching, one-pass on ``synthetic_benchmark(seed=1, num_sequences=12,
-length=80)`` in both renderer versions (1: the spine's renderer, which the first
+(``swap_prob``), the full generator with each search crop sized from its
+own box (``search_scale_from=search``) and the full generator with its effects
+faded in over the first half of training (``curriculum=0.5``); exports the
+bundles and evaluates them, plus NCC template matching, one-pass on
+``synthetic_benchmark(seed=1, num_sequences=12, length=80)`` in both renderer versions (1: the spine's renderer, which the first
 generator also uses; 2: the full renderer). Prints the success AUCs and writes
 ``results.json``.
 
@@ -35,7 +36,7 @@ from hydra import compose, initialize_config_dir
 from siamtrack.cli._hydra import CONFIG_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
-#: label -> (run name, Hydra overrides). The last three rows are options of the full generator.
+#: label -> (run name, Hydra overrides). The last four rows are options of the full generator.
 GENERATORS = {
     "first generator (data=synthetic_v1)": ("v1", ["data=synthetic_v1"]),
     "full generator (data=synthetic)": ("full", ["data=synthetic"]),

@@ -161,7 +161,7 @@ CURRICULUM_EFFECTS = ("scale", "aspect", "rotation", "deformation", "occlusion",
 
 
 def at_progress(cfg: PairConfig, progress: float) -> PairConfig:
-    """``cfg`` as its curriculum has it at ``progress`` (share of training done, ``0 ≤ progress < 1``).
+    """``cfg`` as its curriculum has it at ``progress`` (share of training done; ``1``: the end, full difficulty).
 
     The probabilities of :data:`CURRICULUM_EFFECTS` and ``negative_prob`` are
     scaled by ``min(1, progress / cfg.curriculum)``; strengths stay. The
