@@ -6,8 +6,10 @@ generator), ``data=synthetic`` (the full generator), the full generator
 with 30 % of its scenes in the first generator's plainer style, the full
 generator with half its target poses swapped between the frames
 (``swap_prob``), the full generator with each search crop sized from its
-own box (``search_scale_from=search``) and the full generator with its effects
-faded in over the first half of training (``curriculum=0.5``); exports the
+own box (``search_scale_from=search``), the full generator with its effects
+faded in over the first half of training (``curriculum=0.5``) and the full
+generator with SiamFC's tracking-time pairs (a clean exemplar, as the first
+frame is at tracking time, and no negatives); exports the
 bundles and evaluates them, plus NCC template matching, one-pass on
 ``synthetic_benchmark(seed=1, num_sequences=12, length=80)`` in both renderer versions (1: the spine's renderer, which the first
 generator also uses; 2: the full renderer). Prints the success AUCs and writes
@@ -36,7 +38,7 @@ from hydra import compose, initialize_config_dir
 from siamtrack.cli._hydra import CONFIG_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
-#: label -> (run name, Hydra overrides). The last four rows are options of the full generator.
+#: label -> (run name, Hydra overrides). The rows after the second are options of the full generator.
 GENERATORS = {
     "first generator (data=synthetic_v1)": ("v1", ["data=synthetic_v1"]),
     "full generator (data=synthetic)": ("full", ["data=synthetic"]),
@@ -46,13 +48,26 @@ GENERATORS = {
                                                            "data.train.search_scale_from=search"]),
     "full generator, effects faded in over the first half": ("full_curr", ["data=synthetic",
                                                               "data.train.curriculum=0.5"]),
+    "full generator, clean exemplars and no negatives": ("full_fc", ["data=synthetic",
+                                                          "data.train.exemplar_effects=0.0",
+                                                          "data.train.negative_prob=0.0"]),
 }
 
 
-def train_and_export(name: str, data_overrides: list[str], steps: int, width: float, out: Path, seed: int) -> Path:
-    """Train SiamFC with ``data_overrides`` and export it; returns the bundle folder."""
+def train_and_export(name: str, data_overrides: list[str], steps: int, width: float, out: Path, seed: int,
+                     reuse: bool = False) -> Path:
+    """Train SiamFC with ``data_overrides`` and export it; returns the bundle folder.
+
+    With ``reuse`` a bundle an earlier run of this script exported under
+    ``out`` is returned as it is (an interrupted comparison goes on from there).
+    """
     from siamtrack.cli.train import build_trainer
     from siamtrack.export.bundle_from_checkpoint import export_checkpoint
+
+    bundle = out / "bundles" / name
+    if reuse and (bundle / "bundle.json").is_file():
+        print(f"[{name}] reusing {bundle}", flush=True)
+        return bundle
 
     overrides = ["experiment=demo", *data_overrides, f"run_name=compare_{name}", f"seed={seed}",
                  f"model.net.backbone.width={width}", f"trainer.max_steps={steps}", "trainer.val_every=0",
@@ -64,10 +79,18 @@ def train_and_export(name: str, data_overrides: list[str], steps: int, width: fl
     result = build_trainer(cfg, run_dir).fit()
     print(f"[{name}] trained {result['step']} steps in {time.perf_counter() - t0:.0f} s; "
           f"val {result['initial']} -> {result['final']}", flush=True)
-    bundle = out / "bundles" / name
     _, report = export_checkpoint(result["checkpoint"], bundle)
     print(f"[{name}] exported {bundle} (parity worst rel {report.worst_rel:.1e})", flush=True)
     return bundle
+
+
+def print_attribute_table(by_tag: dict[str, dict[str, float]]) -> None:
+    """Success AUC per attribute tag (columns, ``all`` first) for each tracker or seed mean (rows)."""
+    tags = list(next(iter(by_tag.values())))
+    print("success AUC by attribute:")
+    print(f"{'':<64}" + "".join(f"{t[:11]:>12}" for t in tags))
+    for name, row in by_tag.items():
+        print(f"{name[:63]:<64}" + "".join(f"{row[t]:>12.3f}" for t in tags))
 
 
 def main() -> None:
@@ -82,37 +105,48 @@ def main() -> None:
     parser.add_argument("--only", nargs="+", help="run names to train (default: all of GENERATORS)")
     parser.add_argument("--versions", type=int, nargs="+", default=[1, 2], help="benchmark renderer versions")
     parser.add_argument("--out", type=Path, default=ROOT / "outputs" / "compare_generators")
+    parser.add_argument("--reuse", action="store_true",
+                        help="keep bundles an earlier run exported under --out instead of training them again")
     args = parser.parse_args()
 
     from siamtrack.data.sequences import synthetic_benchmark
     from siamtrack.eval import evaluate_trackers, print_table
     from siamtrack.eval.baselines import TemplateMatchingTracker
+    from siamtrack.eval.metrics import aggregate_by_attribute
     from siamtrack.runtime import load_tracker
 
     bundles = {f"{label} seed {seed}": train_and_export(f"{name}_s{seed}", overrides, args.steps, args.width,
-                                                         args.out, seed)
+                                                         args.out, seed, args.reuse)
                for seed in args.seeds for label, (name, overrides) in GENERATORS.items()
                if not args.only or name in args.only}
     trackers = {name: (lambda b=b: load_tracker(b)) for name, b in bundles.items()}
     trackers["ncc template matching"] = TemplateMatchingTracker
     table: dict[str, dict[str, float]] = {}
+    attribute_table: dict[str, dict[str, dict[str, float]]] = {}
     for version in args.versions:
         bench = dict(seed=args.bench_seed, num_sequences=args.num_sequences, length=args.length, version=version)
         print(f"\nsynthetic benchmark {bench}", flush=True)
         results = evaluate_trackers(trackers, synthetic_benchmark(**bench), progress=False)
         print_table(results)
         aucs = {name: float(r.aggregate.auc) for name, r in results.items()}
+        by_tag = {name: {tag: float(m.auc) for tag, m in aggregate_by_attribute(r.sequences).items()}
+                  for name, r in results.items()}
         for label in GENERATORS:  # mean over the training seeds
-            runs = [a for name, a in aucs.items() if name.startswith(f"{label} seed ")]
+            runs = [name for name in aucs if name.startswith(f"{label} seed ")]
             if runs:
-                aucs[f"{label}, mean of {len(runs)} seeds"] = float(np.mean(runs))
+                mean_name = f"{label}, mean of {len(runs)} seeds"
+                aucs[mean_name] = float(np.mean([aucs[n] for n in runs]))
+                by_tag[mean_name] = {tag: float(np.mean([by_tag[n][tag] for n in runs])) for tag in by_tag[runs[0]]}
         table[f"benchmark_v{version}"] = aucs
+        attribute_table[f"benchmark_v{version}"] = by_tag
+        print_attribute_table(by_tag)
     print("\nsuccess AUC (one-pass):")
     for bench_name, aucs in table.items():
         print(f"  {bench_name}: " + ", ".join(f"{n} {a:.3f}" for n, a in aucs.items()))
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps({"steps": args.steps, "width": args.width, "seeds": args.seeds,
-                                                       "bench_seed": args.bench_seed, "auc": table}, indent=2))
+                                                       "bench_seed": args.bench_seed, "auc": table,
+                                                       "auc_by_attribute": attribute_table}, indent=2))
     print(f"results in {args.out / 'results.json'}")
 
 

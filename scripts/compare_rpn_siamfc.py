@@ -20,6 +20,12 @@ so both have spent ``P + steps`` steps.
 
     flock /tmp/siamtrack_heavy.lock python scripts/compare_rpn_siamfc.py --steps 300 [--pretrain-steps 300]
 
+Benchmark seed 0 is the default; held-out seeds re-evaluate bundles already
+trained, on their aspect-change clips only, with a row per seed and one pooled::
+
+    python scripts/compare_rpn_siamfc.py --siamfc-bundle OUT/bundles/siamfc --siamrpn-bundle OUT/bundles/siamrpn \
+        --bench-seeds 0 1 2 3 --attribute-only --out OUT/held_out
+
 On the project's 2-core AVX2 CPU a half-width AlexNet trains at about 10 pairs/s
 in fp32, so 300 steps of batch 8 take about 4 to 5 minutes per family.
 """
@@ -106,13 +112,31 @@ def regression_gain(checkpoint: str | Path, num_pairs: int = 48) -> dict[str, fl
     return {name: float(np.polyfit(target[:, j], pred[:, j], 1)[0]) for j, name in enumerate(("dx", "dy", "dw", "dh"))}
 
 
-def summarise(results, sequences) -> dict:
-    """Per tracker: aggregate figures on the attribute subset and on all sequences."""
+def summarise(results, sequences, seeds: list[int]) -> dict:
+    """Per tracker: aggregate figures on the attribute subset and on all sequences.
+
+    Args:
+        results: ``evaluate_trackers`` output over ``sequences``.
+        sequences: The clips of every benchmark seed, one seed after the other.
+        seeds: The benchmark seed of each clip (same length as ``sequences``).
+
+    Returns:
+        ``{tracker: {subset label: figures}}``; with several seeds each seed's
+        attribute subset gets its own row before the pooled ones.
+    """
     subset = [i for i, s in enumerate(sequences) if ATTRIBUTE in s.attributes]
+    groups = []
+    if len(set(seeds)) > 1:
+        groups += [(f"{ATTRIBUTE} s{seed}", [i for i in subset if seeds[i] == seed]) for seed in dict.fromkeys(seeds)]
+    groups.append((ATTRIBUTE, subset))
+    if len(subset) < len(sequences):  # with --attribute-only every clip is in the subset
+        groups.append(("all", list(range(len(sequences)))))
     table = {}
     for name, res in results.items():
         rows = {}
-        for label, idx in ((ATTRIBUTE, subset), ("all", list(range(len(sequences))))):
+        for label, idx in groups:
+            if not idx:
+                continue
             agg = aggregate([res.sequences[i] for i in idx])
             rows[label] = {"mean_iou": agg.mean_iou, "auc": agg.auc, "success_rate": agg.success_rate,
                            "cle": agg.cle, "fps": float(np.mean([res.runs[i].fps for i in idx])),
@@ -122,11 +146,11 @@ def summarise(results, sequences) -> dict:
 
 
 def print_summary(table: dict) -> None:
-    header = f"{'tracker':<10}{'subset':<15}{'seqs':>5}{'mean IoU':>10}{'AUC':>8}{'SR@0.5':>8}{'CLE px':>8}{'FPS':>8}"
+    header = f"{'tracker':<10}{'subset':<20}{'seqs':>5}{'mean IoU':>10}{'AUC':>8}{'SR@0.5':>8}{'CLE px':>8}{'FPS':>8}"
     print("\n" + header + "\n" + "-" * len(header))
     for name, rows in table.items():
         for label, r in rows.items():
-            print(f"{name:<10}{label:<15}{r['num_sequences']:>5}{r['mean_iou']:>10.3f}{r['auc']:>8.3f}"
+            print(f"{name:<10}{label:<20}{r['num_sequences']:>5}{r['mean_iou']:>10.3f}{r['auc']:>8.3f}"
                   f"{r['success_rate']:>8.3f}{r['cle']:>8.1f}{r['fps']:>8.1f}")
 
 
@@ -147,7 +171,11 @@ def main() -> None:
                     help="evaluate this exported SiamFC bundle instead of training one (e.g. from an earlier run)")
     ap.add_argument("--siamrpn-bundle", type=Path, default=None,
                     help="evaluate this exported SiamRPN bundle instead of training one")
-    ap.add_argument("--bench-seed", type=int, default=0)
+    ap.add_argument("--bench-seeds", type=int, nargs="+", default=[0],
+                    help="benchmark seeds (0: the default benchmark; others are held out): a row per seed, "
+                         "then all clips pooled")
+    ap.add_argument("--attribute-only", action="store_true",
+                    help=f"evaluate only the clips tagged {ATTRIBUTE} (the 'all' row is then those clips)")
     ap.add_argument("--num-sequences", type=int, default=30)
     ap.add_argument("--length", type=int, default=100)
     ap.add_argument("--threads", type=int, default=None, help="onnxruntime threads (default: all cores)")
@@ -173,14 +201,19 @@ def main() -> None:
     else:
         rpn_bundle, rpn_seconds, gain = args.siamrpn_bundle, float("nan"), {}
 
-    sequences = synthetic_benchmark(seed=args.bench_seed, num_sequences=args.num_sequences, length=args.length)
-    print(f"\nbenchmark: {len(sequences)} clips x {args.length} frames (seed {args.bench_seed}), "
-          f"{sum(ATTRIBUTE in s.attributes for s in sequences)} tagged {ATTRIBUTE}", flush=True)
+    sequences, seeds = [], []
+    for seed in args.bench_seeds:
+        clips = synthetic_benchmark(seed=seed, num_sequences=args.num_sequences, length=args.length)
+        clips = [c for c in clips if ATTRIBUTE in c.attributes or not args.attribute_only]
+        print(f"benchmark seed {seed}: {len(clips)} clips x {args.length} frames, "
+              f"{sum(ATTRIBUTE in c.attributes for c in clips)} tagged {ATTRIBUTE}", flush=True)
+        sequences += clips
+        seeds += [seed] * len(clips)
     results = evaluate_trackers({
         "siamfc": lambda: load_tracker(fc_bundle, threads=args.threads),
         "siamrpn": lambda: load_tracker(rpn_bundle, threads=args.threads),
     }, sequences, progress=args.progress)
-    table = summarise(results, sequences)
+    table = summarise(results, sequences, seeds)
     print_summary(table)
     record = {"args": {k: str(v) for k, v in vars(args).items()},
               "train_seconds": {"pretrain_siamfc": pre_seconds, "siamfc": fc_seconds, "siamrpn": rpn_seconds},
