@@ -154,6 +154,26 @@ def print_summary(table: dict) -> None:
                   f"{r['success_rate']:>8.3f}{r['cle']:>8.1f}{r['fps']:>8.1f}")
 
 
+def paired_difference(results, sequences, boot: int = 10_000, seed: int = 0) -> dict[str, float]:
+    """SiamRPN minus SiamFC mean IoU, clip by clip, on the attribute clips, with a bootstrap 95 % interval.
+
+    The clips are the unit of the test: both trackers run the same clips, so
+    the per-clip differences are resampled (with replacement, ``boot`` times).
+    "SiamRPN beats SiamFC" is supported when the interval lies above 0.
+
+    Returns:
+        ``mean``, ``low``, ``high`` (2.5 / 97.5 percentiles of the resampled
+        mean), ``wins`` (clips where SiamRPN is higher) and ``num_sequences``.
+    """
+    idx = [i for i, s in enumerate(sequences) if ATTRIBUTE in s.attributes]
+    diff = np.array([results["siamrpn"].sequences[i].mean_iou - results["siamfc"].sequences[i].mean_iou for i in idx])
+    rng = np.random.default_rng(seed)
+    means = diff[rng.integers(0, len(diff), (boot, len(diff)))].mean(axis=1)
+    low, high = np.percentile(means, [2.5, 97.5])
+    return {"mean": float(diff.mean()), "low": float(low), "high": float(high), "wins": int((diff > 0).sum()),
+            "num_sequences": len(diff)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--steps", type=int, default=300, help="training steps of each family")
@@ -215,9 +235,13 @@ def main() -> None:
     }, sequences, progress=args.progress)
     table = summarise(results, sequences, seeds)
     print_summary(table)
+    paired = paired_difference(results, sequences)
+    print(f"\n{ATTRIBUTE} mean IoU, SiamRPN - SiamFC per clip: {paired['mean']:+.3f} "
+          f"(95 % bootstrap interval {paired['low']:+.3f} .. {paired['high']:+.3f}; "
+          f"SiamRPN higher on {paired['wins']} of {paired['num_sequences']} clips)")
     record = {"args": {k: str(v) for k, v in vars(args).items()},
               "train_seconds": {"pretrain_siamfc": pre_seconds, "siamfc": fc_seconds, "siamrpn": rpn_seconds},
-              "siamrpn_regression_gain": gain, "results": table}
+              "siamrpn_regression_gain": gain, "results": table, "paired_difference": paired}
     args.out.mkdir(parents=True, exist_ok=True)  # nothing trained (both bundles given): not made yet
     (args.out / "results.json").write_text(json.dumps(record, indent=2) + "\n")
     print(f"\nresults in {args.out / 'results.json'}")
