@@ -9,14 +9,16 @@ net:
     _target_: siamtrack.models.backbones.alexnet.AlexNet
     width: 1.0            # 2.0 gives SiamRPN's wider AlexNet (192/512/768/768/512 channels)
   head:
-    _target_: siamtrack.models.rpn.UpChannelRPN   # or siamtrack.models.rpn.DepthwiseRPN (SiamRPN++)
+    _target_: siamtrack.models.rpn.UpChannelRPN   # or siamtrack.models.rpn.DepthwiseRPN (SiamRPN++; half
+                          # width, 1200 steps of experiment=siamrpn: aspect-clip IoU 0.393 vs 0.531 here)
     _partial_: true       # SiamRPN passes in_channels and num_anchors from the backbone and anchors
     hidden: null          # channels C' of the correlated features (null: the backbone's)
   anchors:
     _target_: siamtrack.targets.anchors.AnchorGenerator
     stride: 8             # must equal the backbone's total stride
     ratios: [0.33, 0.5, 1.0, 2.0, 3.0]   # h / w
-    scales: [8.0]         # in units of stride: base area 64^2
+    scales: [8.0]         # in units of stride: base area 64^2 ([5.657, 8, 11.314] measured worse at
+                          # 1200 steps: aspect-clip IoU 0.498 vs 0.558, benchmark seeds 0-3)
 task:
   _target_: siamtrack.engine.tasks_rpn.RPNTask
   _partial_: true
