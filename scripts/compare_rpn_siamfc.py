@@ -112,6 +112,11 @@ def regression_gain(checkpoint: str | Path, num_pairs: int = 48) -> dict[str, fl
     return {name: float(np.polyfit(target[:, j], pred[:, j], 1)[0]) for j, name in enumerate(("dx", "dy", "dw", "dh"))}
 
 
+def attribute_clips(sequences) -> list[int]:
+    """Indices of the clips tagged :data:`ATTRIBUTE`."""
+    return [i for i, s in enumerate(sequences) if ATTRIBUTE in s.attributes]
+
+
 def summarise(results, sequences, seeds: list[int]) -> dict:
     """Per tracker: aggregate figures on the attribute subset and on all sequences.
 
@@ -124,7 +129,7 @@ def summarise(results, sequences, seeds: list[int]) -> dict:
         ``{tracker: {subset label: figures}}``; with several seeds each seed's
         attribute subset gets its own row before the pooled ones.
     """
-    subset = [i for i, s in enumerate(sequences) if ATTRIBUTE in s.attributes]
+    subset = attribute_clips(sequences)
     groups = []
     if len(set(seeds)) > 1:
         groups += [(f"{ATTRIBUTE} s{seed}", [i for i in subset if seeds[i] == seed]) for seed in dict.fromkeys(seeds)]
@@ -165,8 +170,8 @@ def paired_difference(results, sequences, boot: int = 10_000, seed: int = 0) -> 
         ``mean``, ``low``, ``high`` (2.5 / 97.5 percentiles of the resampled
         mean), ``wins`` (clips where SiamRPN is higher) and ``num_sequences``.
     """
-    idx = [i for i, s in enumerate(sequences) if ATTRIBUTE in s.attributes]
-    diff = np.array([results["siamrpn"].sequences[i].mean_iou - results["siamfc"].sequences[i].mean_iou for i in idx])
+    diff = np.array([results["siamrpn"].sequences[i].mean_iou - results["siamfc"].sequences[i].mean_iou
+                     for i in attribute_clips(sequences)])
     rng = np.random.default_rng(seed)
     means = diff[rng.integers(0, len(diff), (boot, len(diff)))].mean(axis=1)
     low, high = np.percentile(means, [2.5, 97.5])
@@ -195,7 +200,7 @@ def main() -> None:
                     help="benchmark seeds (0: the default benchmark; others are held out): a row per seed, "
                          "then all clips pooled")
     ap.add_argument("--attribute-only", action="store_true",
-                    help=f"evaluate only the clips tagged {ATTRIBUTE} (the 'all' row is then those clips)")
+                    help=f"evaluate only the clips tagged {ATTRIBUTE} (no 'all' row then)")
     ap.add_argument("--num-sequences", type=int, default=30)
     ap.add_argument("--length", type=int, default=100)
     ap.add_argument("--threads", type=int, default=None, help="onnxruntime threads (default: all cores)")
@@ -229,6 +234,9 @@ def main() -> None:
               f"{sum(ATTRIBUTE in c.attributes for c in clips)} tagged {ATTRIBUTE}", flush=True)
         sequences += clips
         seeds += [seed] * len(clips)
+    if not attribute_clips(sequences):
+        raise SystemExit(f"no clip of benchmark seeds {args.bench_seeds} is tagged {ATTRIBUTE}: "
+                         "use more --num-sequences or other --bench-seeds")
     results = evaluate_trackers({
         "siamfc": lambda: load_tracker(fc_bundle, threads=args.threads),
         "siamrpn": lambda: load_tracker(rpn_bundle, threads=args.threads),
