@@ -9,15 +9,21 @@ generator with half its target poses swapped between the frames
 own box (``search_scale_from=search``), the full generator with its effects
 faded in over the first half of training (``curriculum=0.5``) and the full
 generator with SiamFC's tracking-time pairs (a clean exemplar, as the first
-frame is at tracking time, and no negatives); exports the
+frame is at tracking time, and no negatives), and three one-group-off
+ablations of the full generator (no image degradations; the first
+generator's rigid poses; no occluders); exports the
 bundles and evaluates them, plus NCC template matching, one-pass on
 ``synthetic_benchmark(seed=1, num_sequences=12, length=80)`` in both renderer versions (1: the spine's renderer, which the first
-generator also uses; 2: the full renderer). Prints the success AUCs and writes
-``results.json``.
+generator also uses; 2: the full renderer). Prints the success AUCs (also
+per attribute tag), and for each generator its per-clip AUC minus the first
+generator's with a bootstrap 95 % interval (clips paired, AUCs averaged over
+the training seeds), and writes ``results.json``.
 
 With ``--seeds`` each generator trains once per training seed and the AUCs
 are also averaged over the seeds: single runs at this budget differ by up to
-0.065 AUC between seeds, more than the generators do.
+0.065 AUC between seeds, more than the generators do; 12 clips decide little
+(two lost clips moved one run by 0.06), so a held-out check wants more, e.g.
+``--bench-seed 2 --num-sequences 24``.
 
 Usage (about 10 minutes per generator and seed on 2 CPU cores; run under the shared lock)::
 
@@ -36,6 +42,7 @@ import numpy as np
 from hydra import compose, initialize_config_dir
 
 from siamtrack.cli._hydra import CONFIG_DIR
+from siamtrack.eval.metrics import aggregate_by_attribute, paired_bootstrap
 
 ROOT = Path(__file__).resolve().parents[1]
 #: label -> (run name, Hydra overrides). The rows after the second are options of the full generator.
@@ -51,6 +58,12 @@ GENERATORS = {
     "full generator, clean exemplars and no negatives": ("full_fc", ["data=synthetic",
                                                           "data.train.exemplar_effects=0.0",
                                                           "data.train.negative_prob=0.0"]),
+    "full generator without image degradations (blur, noise, JPEG, greyscale)": (
+        "full_noimg", ["data=synthetic", "data.train.blur.prob=0.0", "data.train.noise.prob=0.0",
+                       "data.train.jpeg.prob=0.0", "data.train.grayscale_prob=0.0"]),
+    "full generator with the first one's rigid poses (rotation 8 deg, no deformation)": (
+        "full_rigid", ["data=synthetic", "data.train.rotation.strength=8.0", "data.train.deformation.prob=0.0"]),
+    "full generator without occluders": ("full_noocc", ["data=synthetic", "data.train.occlusion.prob=0.0"]),
 }
 
 
@@ -93,6 +106,22 @@ def print_attribute_table(by_tag: dict[str, dict[str, float]]) -> None:
         print(f"{name[:63]:<64}" + "".join(f"{row[t]:>12.3f}" for t in tags))
 
 
+def paired_against_first(clip_aucs: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
+    """Each generator's per-clip AUC minus the first generator's, with a bootstrap 95 % interval.
+
+    Args:
+        clip_aucs: ``{generator label: [clips] success AUC, mean over the training seeds}``.
+
+    Returns:
+        ``{label: paired_bootstrap(...)}`` for every label but the first
+        generator's; empty when the first generator was not run.
+    """
+    first = next(iter(GENERATORS))
+    if first not in clip_aucs:
+        return {}
+    return {label: paired_bootstrap(aucs, clip_aucs[first]) for label, aucs in clip_aucs.items() if label != first}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=400, help="training steps per generator (the demo's 400)")
@@ -112,7 +141,6 @@ def main() -> None:
     from siamtrack.data.sequences import synthetic_benchmark
     from siamtrack.eval import evaluate_trackers, print_table
     from siamtrack.eval.baselines import TemplateMatchingTracker
-    from siamtrack.eval.metrics import aggregate_by_attribute
     from siamtrack.runtime import load_tracker
 
     bundles = {f"{label} seed {seed}": train_and_export(f"{name}_s{seed}", overrides, args.steps, args.width,
@@ -123,6 +151,7 @@ def main() -> None:
     trackers["ncc template matching"] = TemplateMatchingTracker
     table: dict[str, dict[str, float]] = {}
     attribute_table: dict[str, dict[str, dict[str, float]]] = {}
+    paired_table: dict[str, dict[str, dict[str, float]]] = {}
     for version in args.versions:
         bench = dict(seed=args.bench_seed, num_sequences=args.num_sequences, length=args.length, version=version)
         print(f"\nsynthetic benchmark {bench}", flush=True)
@@ -131,22 +160,29 @@ def main() -> None:
         aucs = {name: float(r.aggregate.auc) for name, r in results.items()}
         by_tag = {name: {tag: float(m.auc) for tag, m in aggregate_by_attribute(r.sequences).items()}
                   for name, r in results.items()}
+        clip_aucs = {}  # label -> [clips] AUC averaged over the training seeds
         for label in GENERATORS:  # mean over the training seeds
-            runs = [name for name in aucs if name.startswith(f"{label} seed ")]
+            runs = [name for name in results if name.startswith(f"{label} seed ")]
             if runs:
                 mean_name = f"{label}, mean of {len(runs)} seeds"
                 aucs[mean_name] = float(np.mean([aucs[n] for n in runs]))
                 by_tag[mean_name] = {tag: float(np.mean([by_tag[n][tag] for n in runs])) for tag in by_tag[runs[0]]}
+                clip_aucs[label] = np.mean([[s.auc for s in results[n].sequences] for n in runs], axis=0)
         table[f"benchmark_v{version}"] = aucs
         attribute_table[f"benchmark_v{version}"] = by_tag
         print_attribute_table(by_tag)
+        paired_table[f"benchmark_v{version}"] = paired = paired_against_first(clip_aucs)
+        for label, p in paired.items():
+            print(f"per clip, {label} - first generator AUC: {p['mean']:+.3f} (95 % {p['low']:+.3f} .. "
+                  f"{p['high']:+.3f}), higher on {p['wins']} of {p['num_sequences']} clips")
     print("\nsuccess AUC (one-pass):")
     for bench_name, aucs in table.items():
         print(f"  {bench_name}: " + ", ".join(f"{n} {a:.3f}" for n, a in aucs.items()))
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps({"steps": args.steps, "width": args.width, "seeds": args.seeds,
                                                        "bench_seed": args.bench_seed, "auc": table,
-                                                       "auc_by_attribute": attribute_table}, indent=2))
+                                                       "auc_by_attribute": attribute_table,
+                                                       "paired_vs_first": paired_table}, indent=2))
     print(f"results in {args.out / 'results.json'}")
 
 

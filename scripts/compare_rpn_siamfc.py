@@ -46,7 +46,7 @@ from siamtrack.cli.train import build_trainer
 from siamtrack.data.sequences import synthetic_benchmark
 from siamtrack.data.synthetic import SyntheticPairs
 from siamtrack.eval import evaluate_trackers
-from siamtrack.eval.metrics import aggregate
+from siamtrack.eval.metrics import aggregate, paired_bootstrap
 from siamtrack.export.bundle_from_checkpoint import export_checkpoint
 from siamtrack.export.model_io import load_model
 from siamtrack.runtime import load_tracker
@@ -159,24 +159,16 @@ def print_summary(table: dict) -> None:
                   f"{r['success_rate']:>8.3f}{r['cle']:>8.1f}{r['fps']:>8.1f}")
 
 
-def paired_difference(results, sequences, boot: int = 10_000, seed: int = 0) -> dict[str, float]:
+def paired_difference(results, sequences) -> dict[str, float]:
     """SiamRPN minus SiamFC mean IoU, clip by clip, on the attribute clips, with a bootstrap 95 % interval.
 
-    The clips are the unit of the test: both trackers run the same clips, so
-    the per-clip differences are resampled (with replacement, ``boot`` times).
-    "SiamRPN beats SiamFC" is supported when the interval lies above 0.
-
     Returns:
-        ``mean``, ``low``, ``high`` (2.5 / 97.5 percentiles of the resampled
-        mean), ``wins`` (clips where SiamRPN is higher) and ``num_sequences``.
+        :func:`siamtrack.eval.metrics.paired_bootstrap`'s ``mean``, ``low``,
+        ``high``, ``wins`` (clips where SiamRPN is higher) and ``num_sequences``.
     """
-    diff = np.array([results["siamrpn"].sequences[i].mean_iou - results["siamfc"].sequences[i].mean_iou
-                     for i in attribute_clips(sequences)])
-    rng = np.random.default_rng(seed)
-    means = diff[rng.integers(0, len(diff), (boot, len(diff)))].mean(axis=1)
-    low, high = np.percentile(means, [2.5, 97.5])
-    return {"mean": float(diff.mean()), "low": float(low), "high": float(high), "wins": int((diff > 0).sum()),
-            "num_sequences": len(diff)}
+    clips = attribute_clips(sequences)
+    return paired_bootstrap([results["siamrpn"].sequences[i].mean_iou for i in clips],
+                            [results["siamfc"].sequences[i].mean_iou for i in clips])
 
 
 def main() -> None:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from siamtrack.eval.metrics import (PRECISION_THRESHOLDS, SUCCESS_THRESHOLDS, aggregate, center_error,
-                                    evaluate_sequence, iou_xywh, precision_curve, success_auc,
+                                    evaluate_sequence, iou_xywh, paired_bootstrap, precision_curve, success_auc,
                                     success_curve)
 
 GT = (0.0, 0.0, 10.0, 10.0)
@@ -142,3 +142,36 @@ def test_aggregate_is_mean_of_per_sequence_curves():
 def test_to_dict_is_plain():
     d = evaluate_sequence(*five_frames()).to_dict()
     assert isinstance(d["ious"], list) and isinstance(d["auc"], float) and len(d["success"]) == 21
+
+
+def test_paired_bootstrap_matches_a_slow_resampling_loop():
+    a = np.array([0.9, 0.4, 0.7, 0.55, 0.3])
+    b = np.array([0.6, 0.5, 0.7, 0.35, 0.1])
+    out = paired_bootstrap(a, b, boot=500, seed=3)
+    # Hand values: differences 0.3, -0.1, 0, 0.2, 0.2 -> mean 0.12, a higher on 3 clips.
+    assert out["mean"] == pytest.approx(0.12)
+    assert (out["wins"], out["num_sequences"]) == (3, 5)
+    rng = np.random.default_rng(3)
+    draws = rng.integers(0, 5, (500, 5))
+    means = []
+    for row in draws:  # one resample at a time
+        means.append(sum(a[i] - b[i] for i in row) / 5)
+    assert out["low"] == pytest.approx(np.percentile(means, 2.5))
+    assert out["high"] == pytest.approx(np.percentile(means, 97.5))
+    assert out["low"] <= out["mean"] <= out["high"]
+
+
+def test_paired_bootstrap_of_a_constant_difference_has_no_width():
+    out = paired_bootstrap(np.full(7, 0.5), np.full(7, 0.25))
+    assert out["mean"] == out["low"] == out["high"] == pytest.approx(0.25)
+    assert out["wins"] == 7
+
+
+@pytest.mark.parametrize("a, b, match", [
+    ([0.1, 0.2], [0.1], "equal-length"),
+    ([], [], "equal-length"),
+    ([0.1, np.nan], [0.1, 0.2], "NaN"),
+])
+def test_paired_bootstrap_refuses_unpaired_or_missing_scores(a, b, match):
+    with pytest.raises(ValueError, match=match):
+        paired_bootstrap(a, b)

@@ -55,6 +55,7 @@ __all__ = [
     "evaluate_sequence",
     "aggregate",
     "aggregate_by_attribute",
+    "paired_bootstrap",
 ]
 
 #: IoU thresholds of the success plot (GOT-10k / OTB: 21 points in [0, 1]).
@@ -416,3 +417,36 @@ def aggregate_by_attribute(results: Iterable[SequenceMetrics]) -> dict[str, Aggr
     for tag in sorted({t for r in results for t in r.attributes}):
         out[tag] = aggregate([r for r in results if tag in r.attributes])
     return out
+
+
+def paired_bootstrap(a: np.ndarray, b: np.ndarray, boot: int = 10_000, seed: int = 0) -> dict[str, float]:
+    """Mean of ``a - b`` over paired units (clips) with a percentile-bootstrap 95 % interval.
+
+    Two trackers run on the same clips, so the clip is the unit of the test:
+    the per-clip differences are resampled with replacement ``boot`` times and
+    the 2.5 / 97.5 percentiles of the resampled means bound the mean
+    difference. "``a`` beats ``b``" is supported when ``low > 0``.
+
+    Args:
+        a: ``[N]`` per-clip scores of the first tracker (e.g. mean IoU or AUC).
+        b: ``[N]`` the second tracker's scores on the same clips, same order.
+        boot: Bootstrap resamples.
+        seed: Seed of the resampling (the interval is reproducible).
+
+    Returns:
+        ``mean``, ``low``, ``high``, ``wins`` (clips where ``a > b``) and ``num_sequences``.
+
+    Raises:
+        ValueError: if ``a`` and ``b`` differ in shape, are empty or hold NaN.
+    """
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    if a.shape != b.shape or a.ndim != 1 or a.size == 0:
+        raise ValueError(f"paired_bootstrap needs two equal-length 1-D score arrays, got shapes {a.shape} and {b.shape}")
+    diff = a - b
+    if np.isnan(diff).any():
+        raise ValueError("paired_bootstrap: a per-clip score is NaN; score every clip before comparing")
+    rng = np.random.default_rng(seed)
+    means = diff[rng.integers(0, diff.size, (boot, diff.size))].mean(axis=1)
+    low, high = np.percentile(means, [2.5, 97.5])
+    return {"mean": float(diff.mean()), "low": float(low), "high": float(high), "wins": int((diff > 0).sum()),
+            "num_sequences": int(diff.size)}
