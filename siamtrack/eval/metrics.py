@@ -441,7 +441,8 @@ def paired_bootstrap(a: np.ndarray, b: np.ndarray, boot: int = 10_000, seed: int
     """
     a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
     if a.shape != b.shape or a.ndim != 1 or a.size == 0:
-        raise ValueError(f"paired_bootstrap needs two equal-length 1-D score arrays, got shapes {a.shape} and {b.shape}")
+        raise ValueError(f"paired_bootstrap needs two equal-length 1-D score arrays, "
+                         f"got shapes {a.shape} and {b.shape}")
     diff = a - b
     if np.isnan(diff).any():
         raise ValueError("paired_bootstrap: a per-clip score is NaN; score every clip before comparing")
