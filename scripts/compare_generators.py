@@ -25,6 +25,11 @@ are also averaged over the seeds: single runs at this budget differ by up to
 (two lost clips moved one run by 0.06), so a held-out check wants more, e.g.
 ``--bench-seed 2 --num-sequences 24``.
 
+Every row trains with the demo's recipe (``experiment=demo``: AdamW). The
+comparisons measured while the demo trained with SGD (the numbers in the data
+options' docstrings and the earlier issue notes) are reproduced with
+``--override optim=sgd``.
+
 Usage (about 10 minutes per generator and seed on 2 CPU cores; run under the shared lock)::
 
     flock /tmp/siamtrack_heavy.lock python scripts/compare_generators.py --only v1 full --seeds 0 1 2
@@ -134,6 +139,9 @@ def main() -> None:
     parser.add_argument("--only", nargs="+", help="run names to train (default: all of GENERATORS)")
     parser.add_argument("--versions", type=int, nargs="+", default=[1, 2], help="benchmark renderer versions")
     parser.add_argument("--out", type=Path, default=ROOT / "outputs" / "compare_generators")
+    parser.add_argument("--override", nargs="+", default=[], metavar="KEY=VALUE",
+                        help="Hydra overrides for every row's training, after the row's own (optim=sgd: "
+                             "the demo's earlier optimiser)")
     parser.add_argument("--reuse", action="store_true",
                         help="keep bundles an earlier run exported under --out instead of training them again")
     args = parser.parse_args()
@@ -143,8 +151,8 @@ def main() -> None:
     from siamtrack.eval.baselines import TemplateMatchingTracker
     from siamtrack.runtime import load_tracker
 
-    bundles = {f"{label} seed {seed}": train_and_export(f"{name}_s{seed}", overrides, args.steps, args.width,
-                                                         args.out, seed, args.reuse)
+    bundles = {f"{label} seed {seed}": train_and_export(f"{name}_s{seed}", [*overrides, *args.override],
+                                                         args.steps, args.width, args.out, seed, args.reuse)
                for seed in args.seeds for label, (name, overrides) in GENERATORS.items()
                if not args.only or name in args.only}
     trackers = {name: (lambda b=b: load_tracker(b)) for name, b in bundles.items()}
@@ -180,7 +188,8 @@ def main() -> None:
         print(f"  {bench_name}: " + ", ".join(f"{n} {a:.3f}" for n, a in aucs.items()))
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.json").write_text(json.dumps({"steps": args.steps, "width": args.width, "seeds": args.seeds,
-                                                       "bench_seed": args.bench_seed, "auc": table,
+                                                       "bench_seed": args.bench_seed, "overrides": args.override,
+                                                       "auc": table,
                                                        "auc_by_attribute": attribute_table,
                                                        "paired_vs_first": paired_table}, indent=2))
     print(f"results in {args.out / 'results.json'}")

@@ -2,6 +2,14 @@
 # The README's demo: a half-width SiamFC trained for a few minutes on 2 CPU cores.
 # Measured on the project's 2-core AMD EPYC (AVX2, no AVX-512/AMX): fp32 + channels_last
 # is fastest there (bf16 autocast is ~9x slower without native bf16 instructions).
+# AdamW, lr 1e-3 -> 1e-4, not SGD's 1e-2 -> 1e-5 (SiamFC's 50-epoch schedule, which spends
+# most of 400 steps at a rate too small to learn). SGD -> AdamW, training seeds 0 / 1 / 2:
+# held-out validation peak error 11.2 / 8.2 / 9.5 -> 6.5 / 5.0 / 4.7 px with the first generator,
+# 13.0 / 9.5 / 10.2 -> 9.9 / 8.6 / 8.3 px with the full one; one-pass AUC on 24 held-out clips
+# (benchmark seed 2) higher in all 12 generator x seed x renderer runs, by 0.006 to 0.077
+# (issue 4 note). Training time unchanged.
+defaults:
+  - override /optim: adamw
 run_name: demo
 model:
   net:
