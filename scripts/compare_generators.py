@@ -9,9 +9,9 @@ generator with half its target poses swapped between the frames
 own box (``search_scale_from=search``), the full generator with its effects
 faded in over the first half of training (``curriculum=0.5``) and the full
 generator with SiamFC's tracking-time pairs (a clean exemplar, as the first
-frame is at tracking time, and no negatives), and three one-group-off
+frame is at tracking time, and no negatives), and four one-group-off
 ablations of the full generator (no image degradations; the first
-generator's rigid poses; no occluders); exports the
+generator's rigid poses; no occluders; no look-alike distractors); exports the
 bundles and evaluates them, plus NCC template matching, one-pass on
 ``synthetic_benchmark(seed=1, num_sequences=12, length=80)`` in both renderer versions (1: the spine's renderer, which the first
 generator also uses; 2: the full renderer). Prints the success AUCs (also
@@ -69,6 +69,8 @@ GENERATORS = {
     "full generator with the first one's rigid poses (rotation 8 deg, no deformation)": (
         "full_rigid", ["data=synthetic", "data.train.rotation.strength=8.0", "data.train.deformation.prob=0.0"]),
     "full generator without occluders": ("full_noocc", ["data=synthetic", "data.train.occlusion.prob=0.0"]),
+    "full generator without look-alike distractors": ("full_nodist", ["data=synthetic",
+                                                       "data.train.distractors.prob=0.0"]),
 }
 
 
