@@ -143,7 +143,8 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=ROOT / "outputs" / "compare_generators")
     parser.add_argument("--override", nargs="+", default=[], metavar="KEY=VALUE",
                         help="Hydra overrides for every row's training, after the row's own (optim=sgd: "
-                             "the demo's earlier optimiser)")
+                             "the demo's earlier optimiser); --reuse finds bundles by name, so give each "
+                             "set of overrides its own --out")
     parser.add_argument("--reuse", action="store_true",
                         help="keep bundles an earlier run exported under --out instead of training them again")
     args = parser.parse_args()
