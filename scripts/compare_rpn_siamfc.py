@@ -9,7 +9,7 @@ SiamRPN trains with its recipe, ``experiment=siamrpn`` (the wide search-crop
 shift, stronger scale and aspect changes between the frames so the regression
 sees sizes to learn, target poses swapped between the frames in half the
 pairs, every anchor labelled with no IoU ignore band and each target's best anchor
-positive, a gradient-norm clip); SiamFC with
+positive, every pair's positives weighted the same, a gradient-norm clip); SiamFC with
 the data defaults. Both end their learning rate at ``--lr-end``.
 
 With ``--pretrain-steps P`` both start from one shared SiamFC stage of ``P``

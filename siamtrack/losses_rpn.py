@@ -13,21 +13,46 @@ import torch.nn.functional as F
 
 from siamtrack.targets.anchors import anchor_deltas
 
-__all__ = ["REG_LOSSES", "rpn_cls_loss", "rpn_reg_loss", "rpn_loss"]
+__all__ = ["REG_LOSSES", "POSITIVE_WEIGHTINGS", "rpn_cls_loss", "rpn_reg_loss", "rpn_loss"]
 
 REG_LOSSES = ("smooth_l1", "l1")
+#: How the positives of a batch are averaged: ``batch`` pools them (every positive
+#: anchor weighs the same, so a pair whose target fits many anchors outweighs one
+#: that fits a single anchor), ``pair`` gives every pair with positives the same
+#: total weight (pysot normalises its regression this way).
+POSITIVE_WEIGHTINGS = ("batch", "pair")
 
 
-def rpn_cls_loss(cls: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+def _mean_over_positives(values: torch.Tensor, pos: torch.Tensor, weighting: str) -> torch.Tensor:
+    """Mean of ``values [B, A]`` over the positives ``pos [B, A]``, pooled or pair by pair.
+
+    Args:
+        values: Per-anchor loss.
+        pos: Boolean mask of the positives (at least one is set).
+        weighting: One of :data:`POSITIVE_WEIGHTINGS`.
+    """
+    if weighting not in POSITIVE_WEIGHTINGS:
+        raise ValueError(f"positive weighting {weighting!r}; expected one of {POSITIVE_WEIGHTINGS}")
+    if weighting == "batch":
+        return values[pos].mean()
+    values = torch.where(pos, values, torch.zeros_like(values))  # a non-positive's target may be huge
+    count = pos.sum(dim=1)
+    has = count > 0
+    return (values.sum(dim=1)[has] / count[has]).mean()
+
+
+def rpn_cls_loss(cls: torch.Tensor, labels: torch.Tensor, weighting: str = "batch") -> torch.Tensor:
     """Balanced classification loss: NLL after a log-softmax over (background, foreground).
 
     The mean NLL of the sampled positives and that of the sampled negatives
-    (each pooled over the batch) carry half the loss each; a class with no
-    sample in the batch contributes 0 (pysot's convention).
+    carry half the loss each; a class with no sample in the batch contributes
+    0 (pysot's convention). Negatives are pooled over the batch; positives as
+    ``weighting`` says.
 
     Args:
         cls: ``[B, 2k, R, R]`` logits, channel ``c · k + a``.
         labels: ``[B, A]`` in ``{1, 0, −1}`` (``A = k · R²``; −1 is ignored).
+        weighting: How positives are averaged, one of :data:`POSITIVE_WEIGHTINGS`.
 
     Returns:
         Scalar loss.
@@ -36,20 +61,22 @@ def rpn_cls_loss(cls: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
     if logp.shape[-1] != labels.shape[-1]:
         raise ValueError(f"cls has {logp.shape[-1]} anchors per map, labels {labels.shape[-1]}")
     loss = logp.new_zeros(())
-    for c in (0, 1):
-        mask = labels == c
-        if mask.any():
-            loss = loss - 0.5 * logp[:, c][mask].mean()
+    neg, pos = labels == 0, labels == 1
+    if neg.any():
+        loss = loss - 0.5 * logp[:, 0][neg].mean()
+    if pos.any():
+        loss = loss - 0.5 * _mean_over_positives(logp[:, 1], pos, weighting)
     return loss
 
 
 def rpn_reg_loss(loc: torch.Tensor, deltas: torch.Tensor, labels: torch.Tensor, kind: str = "smooth_l1",
-                 sigma: float = 3.0) -> torch.Tensor:
+                 sigma: float = 3.0, weighting: str = "batch") -> torch.Tensor:
     """Regression loss on the positives only (eq. 13), normalised by their count.
 
-    Per positive anchor the loss of its four coordinates is summed; the sum
-    over the batch's positives is divided by their number (0 when there are
-    none). ``smooth_l1`` is ``0.5 σ² x²`` for ``|x| < 1/σ²`` and
+    Per positive anchor the loss of its four coordinates is summed; the sum is
+    averaged over the positives as ``weighting`` says: over the batch's
+    positives (``batch``), or over each pair's and then over the pairs that
+    have any (``pair``). 0 when there are none. ``smooth_l1`` is ``0.5 σ² x²`` for ``|x| < 1/σ²`` and
     ``|x| − 0.5/σ²`` beyond (Faster R-CNN's form; σ = 3 is its RPN setting);
     ``l1`` is ``|x|`` (pysot).
 
@@ -59,6 +86,7 @@ def rpn_reg_loss(loc: torch.Tensor, deltas: torch.Tensor, labels: torch.Tensor, 
         labels: ``[B, A]``; 1 marks the positives.
         kind: ``smooth_l1`` or ``l1``.
         sigma: σ of the smooth-L1.
+        weighting: How positives are averaged, one of :data:`POSITIVE_WEIGHTINGS`.
 
     Returns:
         Scalar loss.
@@ -69,17 +97,20 @@ def rpn_reg_loss(loc: torch.Tensor, deltas: torch.Tensor, labels: torch.Tensor, 
     pos = labels == 1
     if not pos.any():
         return pred.sum() * 0.0  # keeps the graph (and DDP's bookkeeping) connected
-    p, t = pred[pos], deltas.float()[pos]
+    # Computed on every anchor so each pair's positives can be averaged; a
+    # non-positive's target (possibly huge, e.g. on a negative pair) is replaced
+    # and its loss masked out below.
+    error = pred - torch.where(pos[..., None], deltas.float(), torch.zeros_like(pred))
     if kind == "l1":
-        per = (p - t).abs()
+        per = error.abs()
     else:
-        per = F.smooth_l1_loss(p, t, reduction="none", beta=1.0 / (sigma * sigma))
-    return per.sum() / pos.sum()
+        per = F.smooth_l1_loss(error, torch.zeros_like(error), reduction="none", beta=1.0 / (sigma * sigma))
+    return _mean_over_positives(per.sum(dim=-1), pos, weighting)
 
 
 def rpn_loss(cls: torch.Tensor, loc: torch.Tensor, labels: torch.Tensor, deltas: torch.Tensor,
-             reg_weight: float = 1.2, kind: str = "smooth_l1",
-             sigma: float = 3.0) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+             reg_weight: float = 1.2, kind: str = "smooth_l1", sigma: float = 3.0,
+             weighting: str = "batch") -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """``L = L_cls + λ · L_reg`` (eq. 11).
 
     Args:
@@ -90,10 +121,11 @@ def rpn_loss(cls: torch.Tensor, loc: torch.Tensor, labels: torch.Tensor, deltas:
         reg_weight: λ (1.2 in SiamRPN/pysot).
         kind: Regression loss, see :func:`rpn_reg_loss`.
         sigma: Smooth-L1 σ.
+        weighting: How both losses average the positives, one of :data:`POSITIVE_WEIGHTINGS`.
 
     Returns:
         ``(total, cls_loss, reg_loss)`` scalars.
     """
-    cls_loss = rpn_cls_loss(cls, labels)
-    reg_loss = rpn_reg_loss(loc, deltas, labels, kind, sigma)
+    cls_loss = rpn_cls_loss(cls, labels, weighting)
+    reg_loss = rpn_reg_loss(loc, deltas, labels, kind, sigma, weighting)
     return cls_loss + reg_weight * reg_loss, cls_loss, reg_loss

@@ -102,5 +102,5 @@ def test_siamrpn_experiment_recipe_composes():
     assert cfg.model.family == "siamrpn" and cfg.data.train.shift == 64.0
     assert cfg.data.train.aspect.prob == 1.0 and cfg.trainer.grad_clip == 5.0 and cfg.optim.lr_end == 1e-3
     assert cfg.data.train.swap_prob == 0.5 and cfg.model.task.assign.neg_iou == cfg.model.task.assign.pos_iou
-    assert cfg.model.task.assign.best_positive
+    assert cfg.model.task.assign.best_positive and cfg.model.task.positive_weighting == "pair"
     assert cfg.model.task.assign.num_samples - cfg.model.task.assign.max_pos > 17 * 17 * 5  # every anchor labelled

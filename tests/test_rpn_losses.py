@@ -83,8 +83,42 @@ def test_total_is_cls_plus_lambda_reg():
     assert r.item() == pytest.approx(rpn_reg_loss(loc, deltas, labels).item())
 
 
+def test_pair_weighting_gives_every_pair_with_positives_the_same_weight():
+    # k = 1, R = 1×3 → A = 3. Pair 0: three positives, L1 4 each; pair 1: one positive, L1 8;
+    # pair 2: a negative pair (no positive), whose huge targets must not leak in.
+    loc = torch.stack([torch.ones(4, 1, 3), 2 * torch.ones(4, 1, 3), torch.zeros(4, 1, 3)])
+    labels = torch.tensor([[1, 1, 1], [1, -1, 0], [0, 0, 0]])
+    deltas = torch.zeros(3, 3, 4)
+    deltas[2] = float("inf")
+    assert rpn_reg_loss(loc, deltas, labels, "l1", weighting="batch").item() == pytest.approx((3 * 4 + 8) / 4)
+    assert rpn_reg_loss(loc, deltas, labels, "l1", weighting="pair").item() == pytest.approx((4 + 8) / 2)
+
+    cls = torch.zeros(3, 2, 1, 3)  # bg logits 0; fg logit 2 on pair 1's positive, 0 elsewhere
+    cls[1, 1, 0, 0] = 2.0
+    neg = 0.5 * nll(0.0, 0.0, 0)   # every negative is an even guess
+    pos0, pos1 = nll(0.0, 0.0, 1), nll(0.0, 2.0, 1)
+    assert rpn_cls_loss(cls, labels, "batch").item() == pytest.approx(neg + 0.5 * (3 * pos0 + pos1) / 4, rel=1e-6)
+    assert rpn_cls_loss(cls, labels, "pair").item() == pytest.approx(neg + 0.5 * (pos0 + pos1) / 2, rel=1e-6)
+
+
+def test_pair_weighted_regression_gradient_stays_on_the_positives():
+    loc = torch.randn(2, 4, 1, 3, requires_grad=True)
+    labels = torch.tensor([[1, 0, -1], [0, 1, 1]])
+    deltas = torch.full((2, 3, 4), float("inf"))
+    deltas[labels == 1] = 0.0
+    loss = rpn_reg_loss(loc, deltas, labels, weighting="pair")
+    loss.backward()
+    assert torch.isfinite(loss)
+    grad = loc.grad.reshape(2, 4, 3)
+    assert grad[0, :, 0].abs().sum() > 0 and grad[1, :, 1:].abs().sum() > 0
+    assert not grad[0, :, 1:].any() and not grad[1, :, 0].any()
+
+
 def test_losses_reject_bad_inputs():
     with pytest.raises(ValueError, match="reg_loss"):
         rpn_reg_loss(torch.zeros(1, 4, 1, 1), torch.zeros(1, 1, 4), torch.ones(1, 1, dtype=torch.long), "l2")
+    with pytest.raises(ValueError, match="weighting"):
+        rpn_reg_loss(torch.zeros(1, 4, 1, 1), torch.zeros(1, 1, 4), torch.ones(1, 1, dtype=torch.long),
+                     weighting="anchor")
     with pytest.raises(ValueError, match="anchors"):
         rpn_cls_loss(torch.zeros(1, 2, 2, 2), torch.zeros(1, 5, dtype=torch.long))

@@ -175,6 +175,11 @@ def test_frozen_backbone_layers_do_not_move_until_they_thaw():
         RPNTask(model, freeze_layers=["conv9"])
 
 
+def test_unknown_positive_weighting_is_refused():
+    with pytest.raises(ValueError, match="positive_weighting"):
+        RPNTask(make_model(), positive_weighting="anchor")
+
+
 def test_validate_and_images():
     task = RPNTask(make_model().eval())
     batch = pair_batch()

@@ -25,6 +25,12 @@ model:
                               # classifier scores a target ~2x off the anchor size near 0, so the tracker
                               # cannot follow a shrinking target (300 steps, aspect clips of
                               # benchmark seeds 2-3: 0.381 -> 0.435)
+    positive_weighting: pair  # every pair's positives weigh the same (pysot's regression normalisation),
+                              # so pairs whose target fits few anchors (extreme aspect, size off the
+                              # anchor) count as much as easy ones. 1200 steps after the 300-step SiamFC
+                              # stage: val top-1 IoU 0.690 -> 0.708, aspect-clip mean IoU on tuning
+                              # benchmark seeds 6-7 0.536 -> 0.546 (SiamFC 0.523); held-out seeds
+                              # 0-5, 8-11 (107 clips) SiamRPN 0.523 vs SiamFC 0.510
 optim:
   lr_end: 1.0e-3              # the default 1e-5 stalls the RPN loss after ~200 steps
 trainer:

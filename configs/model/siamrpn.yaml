@@ -36,6 +36,8 @@ task:
   reg_weight: 1.2         # lambda in L = L_cls + lambda * L_reg
   reg_loss: smooth_l1     # smooth_l1 (eq. 13) | l1 (pysot)
   sigma: 3.0              # smooth-L1 sigma: quadratic for |x| < 1 / sigma^2
+  positive_weighting: batch  # batch: every positive anchor weighs the same | pair: every pair's
+                          # positives weigh the same in total (pysot's regression normalisation)
   warmup_steps: 0         # linear LR warm-up on top of the optimiser's decay
   warmup_start: 0.1       # LR multiplier at step 0 of the warm-up
   freeze_backbone_steps: 0  # steps with freeze_layers frozen (useful with pretrained weights)

@@ -11,7 +11,7 @@ from torchvision.ops import box_convert, box_iou, nms
 from torchvision.utils import draw_bounding_boxes
 
 from siamtrack.engine.tasks import Batch, Task, _bgr_to_rgb01, _draw_boxes
-from siamtrack.losses_rpn import REG_LOSSES, rpn_loss
+from siamtrack.losses_rpn import POSITIVE_WEIGHTINGS, REG_LOSSES, rpn_loss
 from siamtrack.targets.anchors import AssignConfig, anchor_deltas, assign_targets, box_seeds, decode
 
 
@@ -42,6 +42,9 @@ class RPNTask(Task):
         reg_weight: λ of ``L_cls + λ · L_reg``.
         reg_loss: ``smooth_l1`` or ``l1``.
         sigma: Smooth-L1 σ.
+        positive_weighting: ``batch`` (every positive anchor weighs the same) or
+            ``pair`` (every pair's positives weigh the same in total), see
+            :data:`siamtrack.losses_rpn.POSITIVE_WEIGHTINGS`.
         warmup_steps: Steps of linear LR warm-up (0: none).
         warmup_start: LR multiplier at step 0 of the warm-up.
         freeze_backbone_steps: Steps with the frozen layers frozen (0: none).
@@ -52,11 +55,14 @@ class RPNTask(Task):
     family = "siamrpn"
 
     def __init__(self, model: nn.Module, assign: AssignConfig | None = None, reg_weight: float = 1.2,
-                 reg_loss: str = "smooth_l1", sigma: float = 3.0, warmup_steps: int = 0, warmup_start: float = 0.1,
+                 reg_loss: str = "smooth_l1", sigma: float = 3.0, positive_weighting: str = "batch",
+                 warmup_steps: int = 0, warmup_start: float = 0.1,
                  freeze_backbone_steps: int = 0, freeze_layers: Sequence[str] | None = None,
                  family: str = "siamrpn"):
         if reg_loss not in REG_LOSSES:
             raise ValueError(f"reg_loss={reg_loss!r}; expected one of {REG_LOSSES}")
+        if positive_weighting not in POSITIVE_WEIGHTINGS:
+            raise ValueError(f"positive_weighting={positive_weighting!r}; expected one of {POSITIVE_WEIGHTINGS}")
         if not 0.0 < warmup_start <= 1.0:
             raise ValueError(f"warmup_start must lie in (0, 1], got {warmup_start}")
         self.model = model
@@ -64,6 +70,7 @@ class RPNTask(Task):
         self.anchor_gen, self.stride = model.anchors, model.total_stride
         self.assign = assign or AssignConfig()
         self.reg_weight, self.reg_loss, self.sigma = float(reg_weight), reg_loss, float(sigma)
+        self.positive_weighting = positive_weighting
         self.warmup_steps, self.warmup_start = int(warmup_steps), float(warmup_start)
         self.freeze_backbone_steps = int(freeze_backbone_steps)
         backbone = model.backbone
@@ -102,7 +109,8 @@ class RPNTask(Task):
         return anchors, labels, deltas
 
     def _loss(self, cls, loc, labels, deltas) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        return rpn_loss(cls, loc, labels, deltas, self.reg_weight, self.reg_loss, self.sigma)
+        return rpn_loss(cls, loc, labels, deltas, self.reg_weight, self.reg_loss, self.sigma,
+                        self.positive_weighting)
 
     def step(self, batch: Batch) -> tuple[torch.Tensor, dict[str, float]]:
         cls, loc = self.model(batch["exemplar"], batch["search"])
