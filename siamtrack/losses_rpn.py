@@ -23,19 +23,23 @@ REG_LOSSES = ("smooth_l1", "l1")
 POSITIVE_WEIGHTINGS = ("batch", "pair")
 
 
+def _check_weighting(weighting: str) -> None:
+    """Refuses a ``weighting`` outside :data:`POSITIVE_WEIGHTINGS`, whether or not the batch has positives."""
+    if weighting not in POSITIVE_WEIGHTINGS:
+        raise ValueError(f"positive weighting {weighting!r}; expected one of {POSITIVE_WEIGHTINGS}")
+
+
 def _mean_over_positives(values: torch.Tensor, pos: torch.Tensor, weighting: str) -> torch.Tensor:
     """Mean of ``values [B, A]`` over the positives ``pos [B, A]``, pooled or pair by pair.
 
     Args:
         values: Per-anchor loss.
         pos: Boolean mask of the positives (at least one is set).
-        weighting: One of :data:`POSITIVE_WEIGHTINGS`.
+        weighting: One of :data:`POSITIVE_WEIGHTINGS` (checked by the caller).
     """
-    if weighting not in POSITIVE_WEIGHTINGS:
-        raise ValueError(f"positive weighting {weighting!r}; expected one of {POSITIVE_WEIGHTINGS}")
     if weighting == "batch":
         return values[pos].mean()
-    values = torch.where(pos, values, torch.zeros_like(values))  # a non-positive's target may be huge
+    values = torch.where(pos, values, 0.0)  # a non-positive's target may be huge
     count = pos.sum(dim=1)
     has = count > 0
     return (values.sum(dim=1)[has] / count[has]).mean()
@@ -57,6 +61,7 @@ def rpn_cls_loss(cls: torch.Tensor, labels: torch.Tensor, weighting: str = "batc
     Returns:
         Scalar loss.
     """
+    _check_weighting(weighting)
     logp = F.log_softmax(cls.float().reshape(cls.shape[0], 2, -1), dim=1)  # [B, 2, A]
     if logp.shape[-1] != labels.shape[-1]:
         raise ValueError(f"cls has {logp.shape[-1]} anchors per map, labels {labels.shape[-1]}")
@@ -93,6 +98,7 @@ def rpn_reg_loss(loc: torch.Tensor, deltas: torch.Tensor, labels: torch.Tensor, 
     """
     if kind not in REG_LOSSES:
         raise ValueError(f"reg_loss={kind!r}; expected one of {REG_LOSSES}")
+    _check_weighting(weighting)
     pred = anchor_deltas(loc)  # [B, A, 4]
     pos = labels == 1
     if not pos.any():
@@ -100,7 +106,7 @@ def rpn_reg_loss(loc: torch.Tensor, deltas: torch.Tensor, labels: torch.Tensor, 
     # Computed on every anchor so each pair's positives can be averaged; a
     # non-positive's target (possibly huge, e.g. on a negative pair) is replaced
     # and its loss masked out below.
-    error = pred - torch.where(pos[..., None], deltas.float(), torch.zeros_like(pred))
+    error = pred - torch.where(pos[..., None], deltas.float(), 0.0)
     if kind == "l1":
         per = error.abs()
     else:

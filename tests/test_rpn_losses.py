@@ -120,5 +120,10 @@ def test_losses_reject_bad_inputs():
     with pytest.raises(ValueError, match="weighting"):
         rpn_reg_loss(torch.zeros(1, 4, 1, 1), torch.zeros(1, 1, 4), torch.ones(1, 1, dtype=torch.long),
                      weighting="anchor")
+    no_positive = torch.zeros(1, 1, dtype=torch.long)  # refused even when nothing would be averaged
+    with pytest.raises(ValueError, match="weighting"):
+        rpn_reg_loss(torch.zeros(1, 4, 1, 1), torch.zeros(1, 1, 4), no_positive, weighting="anchor")
+    with pytest.raises(ValueError, match="weighting"):
+        rpn_cls_loss(torch.zeros(1, 2, 1, 1), no_positive, "anchor")
     with pytest.raises(ValueError, match="anchors"):
         rpn_cls_loss(torch.zeros(1, 2, 2, 2), torch.zeros(1, 5, dtype=torch.long))
