@@ -25,6 +25,10 @@ are also averaged over the seeds: single runs at this budget differ by up to
 (two lost clips moved one run by 0.06), so a held-out check wants more, e.g.
 ``--bench-seed 2 --num-sequences 24``.
 
+Each run writes the per-clip AUCs to ``results.json`` as well, and
+``--pool A/results.json B/results.json`` pools the clips of several runs (say
+benchmark seeds 1 and 2) into one paired test without evaluating again.
+
 Every row trains with the demo's recipe (``experiment=demo``: AdamW). The
 comparisons measured while the demo trained with SGD (the numbers in the data
 options' docstrings and the earlier issue notes) are reproduced with
@@ -79,19 +83,31 @@ def train_and_export(name: str, data_overrides: list[str], steps: int, width: fl
     """Train SiamFC with ``data_overrides`` and export it; returns the bundle folder.
 
     With ``reuse`` a bundle an earlier run of this script exported under
-    ``out`` is returned as it is (an interrupted comparison goes on from there).
+    ``out`` is returned as it is (an interrupted comparison goes on from there),
+    provided it was trained with the same overrides: each bundle's overrides are
+    written beside it (``<name>.overrides.json``), and a bundle trained with
+    others is refused rather than silently compared.
+
+    Raises:
+        SystemExit: when ``reuse`` finds a bundle trained with other overrides.
     """
     from siamtrack.cli.train import build_trainer
     from siamtrack.export.bundle_from_checkpoint import export_checkpoint
 
-    bundle = out / "bundles" / name
-    if reuse and (bundle / "bundle.json").is_file():
-        print(f"[{name}] reusing {bundle}", flush=True)
-        return bundle
-
     overrides = ["experiment=demo", *data_overrides, f"run_name=compare_{name}", f"seed={seed}",
                  f"model.net.backbone.width={width}", f"trainer.max_steps={steps}", "trainer.val_every=0",
                  f"trainer.ckpt_every={steps}", "trainer.images_every=0", "trainer.progress=false"]
+    bundle = out / "bundles" / name
+    recorded = out / "bundles" / f"{name}.overrides.json"
+    if reuse and (bundle / "bundle.json").is_file():
+        if not recorded.is_file():  # bundles of runs before the overrides were recorded
+            print(f"[{name}] reusing {bundle} (no recorded overrides: trusting the name)", flush=True)
+            return bundle
+        if json.loads(recorded.read_text()) != overrides:
+            raise SystemExit(f"[{name}] {bundle} was trained with {recorded.read_text().strip()}, not with "
+                             f"{overrides}; give this set of options its own --out, or drop --reuse")
+        print(f"[{name}] reusing {bundle}", flush=True)
+        return bundle
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
         cfg = compose("train", overrides=overrides)
     run_dir = out / "runs" / name
@@ -100,6 +116,7 @@ def train_and_export(name: str, data_overrides: list[str], steps: int, width: fl
     print(f"[{name}] trained {result['step']} steps in {time.perf_counter() - t0:.0f} s; "
           f"val {result['initial']} -> {result['final']}", flush=True)
     _, report = export_checkpoint(result["checkpoint"], bundle)
+    recorded.write_text(json.dumps(overrides))
     print(f"[{name}] exported {bundle} (parity worst rel {report.worst_rel:.1e})", flush=True)
     return bundle
 
@@ -129,6 +146,47 @@ def paired_against_first(clip_aucs: dict[str, np.ndarray]) -> dict[str, dict[str
     return {label: paired_bootstrap(aucs, clip_aucs[first]) for label, aucs in clip_aucs.items() if label != first}
 
 
+def print_paired(paired: dict[str, dict[str, float]]) -> None:
+    """One line per generator: its per-clip AUC minus the first generator's, interval and wins."""
+    for label, p in paired.items():
+        print(f"per clip, {label} - first generator AUC: {p['mean']:+.3f} (95 % {p['low']:+.3f} .. "
+              f"{p['high']:+.3f}), higher on {p['wins']} of {p['num_sequences']} clips")
+
+
+def seed_mean_clip_aucs(by_clip: dict[str, dict[str, float]]) -> dict[str, np.ndarray]:
+    """``{label: [clips] AUC averaged over the training seeds}`` from ``{tracker: {clip: AUC}}``."""
+    clip_aucs = {}
+    for label in GENERATORS:
+        runs = [name for name in by_clip if name.startswith(f"{label} seed ")]
+        if runs:
+            clips = list(by_clip[runs[0]])
+            clip_aucs[label] = np.mean([[by_clip[n][c] for c in clips] for n in runs], axis=0)
+    return clip_aucs
+
+
+def pool(paths: list[Path]) -> None:
+    """Print the paired test over the clips of several runs' ``results.json`` (e.g. two benchmark seeds).
+
+    Raises:
+        SystemExit: when a file has no per-clip AUCs (written by runs before they were stored).
+    """
+    runs = [json.loads(path.read_text()) for path in paths]
+    for path, run in zip(paths, runs):
+        if "auc_by_clip" not in run:
+            raise SystemExit(f"{path} has no per-clip AUCs (auc_by_clip); evaluate its bundles again "
+                             f"with this script's --reuse to write them")
+    for bench_name in runs[0]["auc_by_clip"]:
+        pooled: dict[str, list[np.ndarray]] = {}
+        for run in runs:
+            for label, aucs in seed_mean_clip_aucs(run["auc_by_clip"].get(bench_name, {})).items():
+                pooled.setdefault(label, []).append(aucs)
+        pooled = {label: np.concatenate(parts) for label, parts in pooled.items() if len(parts) == len(runs)}
+        print(f"{bench_name}, pooled over {len(paths)} runs:")
+        for label, aucs in pooled.items():
+            print(f"  {label}: mean AUC {aucs.mean():.3f} over {aucs.size} clips")
+        print_paired(paired_against_first(pooled))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=400, help="training steps per generator (the demo's 400)")
@@ -143,11 +201,17 @@ def main() -> None:
     parser.add_argument("--out", type=Path, default=ROOT / "outputs" / "compare_generators")
     parser.add_argument("--override", nargs="+", default=[], metavar="KEY=VALUE",
                         help="Hydra overrides for every row's training, after the row's own (optim=sgd: "
-                             "the demo's earlier optimiser); --reuse finds bundles by name, so give each "
-                             "set of overrides its own --out")
+                             "the demo's earlier optimiser); --reuse refuses a bundle trained with other "
+                             "overrides, so give each set of overrides its own --out")
     parser.add_argument("--reuse", action="store_true",
                         help="keep bundles an earlier run exported under --out instead of training them again")
+    parser.add_argument("--pool", nargs="+", type=Path, metavar="RESULTS_JSON",
+                        help="pool the per-clip AUCs of earlier runs' results.json files (e.g. two benchmark "
+                             "seeds) into one paired test; trains and evaluates nothing")
     args = parser.parse_args()
+    if args.pool:
+        pool(args.pool)
+        return
 
     from siamtrack.data.sequences import synthetic_benchmark
     from siamtrack.eval import evaluate_trackers, print_table
@@ -163,29 +227,29 @@ def main() -> None:
     table: dict[str, dict[str, float]] = {}
     attribute_table: dict[str, dict[str, dict[str, float]]] = {}
     paired_table: dict[str, dict[str, dict[str, float]]] = {}
+    clip_table: dict[str, dict[str, dict[str, float]]] = {}  # per-clip AUCs, so later runs can pool benchmarks
     for version in args.versions:
         bench = dict(seed=args.bench_seed, num_sequences=args.num_sequences, length=args.length, version=version)
         print(f"\nsynthetic benchmark {bench}", flush=True)
         results = evaluate_trackers(trackers, synthetic_benchmark(**bench), progress=False)
         print_table(results)
         aucs = {name: float(r.aggregate.auc) for name, r in results.items()}
+        clip_table[f"benchmark_v{version}"] = {name: {s.name: float(s.auc) for s in r.sequences}
+                                                for name, r in results.items()}
         by_tag = {name: {tag: float(m.auc) for tag, m in aggregate_by_attribute(r.sequences).items()}
                   for name, r in results.items()}
-        clip_aucs = {}  # label -> [clips] AUC averaged over the training seeds
         for label in GENERATORS:  # mean over the training seeds
             runs = [name for name in results if name.startswith(f"{label} seed ")]
             if runs:
                 mean_name = f"{label}, mean of {len(runs)} seeds"
                 aucs[mean_name] = float(np.mean([aucs[n] for n in runs]))
                 by_tag[mean_name] = {tag: float(np.mean([by_tag[n][tag] for n in runs])) for tag in by_tag[runs[0]]}
-                clip_aucs[label] = np.mean([[s.auc for s in results[n].sequences] for n in runs], axis=0)
         table[f"benchmark_v{version}"] = aucs
         attribute_table[f"benchmark_v{version}"] = by_tag
         print_attribute_table(by_tag)
-        paired_table[f"benchmark_v{version}"] = paired = paired_against_first(clip_aucs)
-        for label, p in paired.items():
-            print(f"per clip, {label} - first generator AUC: {p['mean']:+.3f} (95 % {p['low']:+.3f} .. "
-                  f"{p['high']:+.3f}), higher on {p['wins']} of {p['num_sequences']} clips")
+        paired = paired_against_first(seed_mean_clip_aucs(clip_table[f"benchmark_v{version}"]))
+        paired_table[f"benchmark_v{version}"] = paired
+        print_paired(paired)
     print("\nsuccess AUC (one-pass):")
     for bench_name, aucs in table.items():
         print(f"  {bench_name}: " + ", ".join(f"{n} {a:.3f}" for n, a in aucs.items()))
@@ -194,7 +258,8 @@ def main() -> None:
                                                        "bench_seed": args.bench_seed, "overrides": args.override,
                                                        "auc": table,
                                                        "auc_by_attribute": attribute_table,
-                                                       "paired_vs_first": paired_table}, indent=2))
+                                                       "paired_vs_first": paired_table,
+                                                       "auc_by_clip": clip_table}, indent=2))
     print(f"results in {args.out / 'results.json'}")
 
 
