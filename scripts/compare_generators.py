@@ -29,6 +29,13 @@ Each run writes the per-clip AUCs to ``results.json`` as well, and
 ``--pool A/results.json B/results.json`` pools the clips of several runs (say
 benchmark seeds 1 and 2) into one paired test without evaluating again.
 
+Measured with AdamW, pooled over benchmark seeds 1 (12 clips) and 2 (24 clips),
+full minus first generator per clip: at the demo's 400 steps (3 training seeds)
++0.001 (95 % -0.017 .. +0.020) on the spine's renderer and -0.016 (-0.039 ..
++0.005) on the full one; at ``--steps 1200`` (2 seeds, about 18 min per bundle
+here) -0.010 (-0.047 .. +0.023) and +0.019 (-0.009 .. +0.046), the full
+generator higher on all 4 seed x benchmark runs of the full renderer.
+
 Every row trains with the demo's recipe (``experiment=demo``: AdamW). The
 comparisons measured while the demo trained with SGD (the numbers in the data
 options' docstrings and the earlier issue notes) are reproduced with
