@@ -122,8 +122,8 @@ def train_and_export(name: str, data_overrides: list[str], steps: int, width: fl
     result = build_trainer(cfg, run_dir).fit()
     print(f"[{name}] trained {result['step']} steps in {time.perf_counter() - t0:.0f} s; "
           f"val {result['initial']} -> {result['final']}", flush=True)
+    recorded.write_text(json.dumps(overrides))  # before the bundle: a complete bundle always has its record
     _, report = export_checkpoint(result["checkpoint"], bundle)
-    recorded.write_text(json.dumps(overrides))
     print(f"[{name}] exported {bundle} (parity worst rel {report.worst_rel:.1e})", flush=True)
     return bundle
 
@@ -160,11 +160,16 @@ def print_paired(paired: dict[str, dict[str, float]]) -> None:
               f"{p['high']:+.3f}), higher on {p['wins']} of {p['num_sequences']} clips")
 
 
+def seed_runs(label: str, names) -> list[str]:
+    """The tracker names among ``names`` that are training seeds of generator ``label`` (``"<label> seed <k>"``)."""
+    return [name for name in names if name.startswith(f"{label} seed ")]
+
+
 def seed_mean_clip_aucs(by_clip: dict[str, dict[str, float]]) -> dict[str, np.ndarray]:
     """``{label: [clips] AUC averaged over the training seeds}`` from ``{tracker: {clip: AUC}}``."""
     clip_aucs = {}
     for label in GENERATORS:
-        runs = [name for name in by_clip if name.startswith(f"{label} seed ")]
+        runs = seed_runs(label, by_clip)
         if runs:
             clips = list(by_clip[runs[0]])
             clip_aucs[label] = np.mean([[by_clip[n][c] for c in clips] for n in runs], axis=0)
@@ -187,8 +192,10 @@ def pool(paths: list[Path]) -> None:
         for run in runs:
             for label, aucs in seed_mean_clip_aucs(run["auc_by_clip"].get(bench_name, {})).items():
                 pooled.setdefault(label, []).append(aucs)
-        pooled = {label: np.concatenate(parts) for label, parts in pooled.items() if len(parts) == len(runs)}
         print(f"{bench_name}, pooled over {len(paths)} runs:")
+        for label in [label for label, parts in pooled.items() if len(parts) < len(runs)]:
+            print(f"  {label}: left out, evaluated in only {len(pooled.pop(label))} of the {len(runs)} runs")
+        pooled = {label: np.concatenate(parts) for label, parts in pooled.items()}
         for label, aucs in pooled.items():
             print(f"  {label}: mean AUC {aucs.mean():.3f} over {aucs.size} clips")
         print_paired(paired_against_first(pooled))
@@ -246,7 +253,7 @@ def main() -> None:
         by_tag = {name: {tag: float(m.auc) for tag, m in aggregate_by_attribute(r.sequences).items()}
                   for name, r in results.items()}
         for label in GENERATORS:  # mean over the training seeds
-            runs = [name for name in results if name.startswith(f"{label} seed ")]
+            runs = seed_runs(label, results)
             if runs:
                 mean_name = f"{label}, mean of {len(runs)} seeds"
                 aucs[mean_name] = float(np.mean([aucs[n] for n in runs]))
