@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import copy
 import json
 import re
 import subprocess
@@ -19,54 +18,13 @@ from siamtrack.data.pairs import MixedPairs, StillPairs, TrackingPairs
 from siamtrack.data.readers import AnnotationError, FrameReadError, LoadReport, load_coco, load_lasot, read_frame
 from siamtrack.data.sequence import Sequence
 from siamtrack.data.synthetic import worker_init
-from test_readers import write_got10k, write_otb, write_vid, write_vot
+from tiny_datasets import (SIDE, coco_dict, expected_lasot, lasot_box, write_coco, write_got10k, write_lasot, write_otb,
+                           write_vid, write_vot)
 
-SIDE = 64  # frames and images are SIDE x SIDE
 QUIET = dict(illumination={"prob": 0.0}, blur={"prob": 0.0}, noise={"prob": 0.0}, grayscale_prob=0.0)
-RED, MAGENTA, BLUE = (0, 0, 255), (255, 0, 255), (255, 0, 0)  # BGR
 
 
 # ------------------------------------------------------------------ LaSOT on disk
-# Per sequence: frame count, frames flagged fully occluded, frames flagged out of view, frames whose
-# groundtruth line is 0,0,0,0 (LaSOT writes that where the target is gone).
-LASOT = {"cat-1": (12, [3, 4], [7], []), "cat-2": (8, [], [], []), "dog-1": (10, [5], [5, 6], [2])}
-
-
-def lasot_box(t: int) -> list[float]:
-    return [10.0 + t, 12.0, 20.0, 18.0]
-
-
-def write_lasot(root: Path, splits: bool = True) -> None:
-    """LaSOT layout; flagged frames are painted red, every other frame has no red at all (R = 0)."""
-    rng = np.random.default_rng(0)
-    for name, (n, occluded, out_of_view, blank) in LASOT.items():
-        folder = root / name.rsplit("-", 1)[0] / name
-        (folder / "img").mkdir(parents=True)
-        hidden = set(occluded) | set(out_of_view)
-        for t in range(n):
-            frame = np.zeros((SIDE, SIDE, 3), np.uint8)
-            if t in hidden:
-                frame[..., 2] = 255
-            else:
-                frame[..., :2] = rng.integers(40, 200, (SIDE, SIDE, 2))
-            cv2.imwrite(str(folder / "img" / f"{t + 1:08d}.png"), frame)  # png: exact colours, no JPEG ringing
-        lines = ["0,0,0,0" if t in blank else ",".join(f"{v:g}" for v in lasot_box(t)) for t in range(n)]
-        (folder / "groundtruth.txt").write_text("\n".join(lines) + "\n")
-        for file, flagged in (("full_occlusion.txt", occluded), ("out_of_view.txt", out_of_view)):
-            (folder / file).write_text(",".join("1" if t in flagged else "0" for t in range(n)) + "\n")
-        (folder / "nlp.txt").write_text("a thing\n")
-    if splits:
-        (root / "training_set.txt").write_text("dog-1\ncat-1\nfox-3\n")  # fox-3 is not on disk
-        (root / "testing_set.txt").write_text("cat-2\n")
-
-
-def expected_lasot(name: str) -> np.ndarray:
-    n, occluded, out_of_view, blank = LASOT[name]
-    boxes = np.array([lasot_box(t) for t in range(n)])
-    boxes[occluded + out_of_view + blank] = np.nan
-    return boxes
-
-
 def test_lasot_reader_blanks_occluded_and_out_of_view_frames_and_follows_the_split_files(tmp_path):
     write_lasot(tmp_path)
     report = LoadReport()
@@ -131,52 +89,6 @@ def test_lasot_split_file_listing_nothing_on_disk_is_explained(tmp_path):
 
 
 # ------------------------------------------------------------------ COCO on disk
-GREY = 128
-
-
-def coco_image(box_colours: dict[tuple, tuple]) -> np.ndarray:
-    image = np.full((SIDE, SIDE, 3), GREY, np.uint8)
-    for (x, y, w, h), colour in box_colours.items():
-        image[y:y + h, x:x + w] = colour
-    return image
-
-
-def coco_dict() -> dict:
-    """Three images (the third without boxes) and six boxes: two kept, one crowd, tiny, extreme, empty."""
-    return {
-        "images": [{"id": 1, "file_name": "a/1.png", "width": SIDE, "height": SIDE},
-                   {"id": 2, "file_name": "b.png", "width": SIDE, "height": SIDE},
-                   {"id": 3, "file_name": "c.png", "width": SIDE, "height": SIDE}],
-        "annotations": [
-            {"id": 101, "image_id": 1, "bbox": [20, 24, 24, 16], "iscrowd": 0, "area": 384, "category_id": 1},
-            {"id": 102, "image_id": 1, "bbox": [0, 0, 30, 30], "iscrowd": 1, "area": 900, "category_id": 1},
-            {"id": 103, "image_id": 1, "bbox": [50, 50, 4, 4], "iscrowd": 0, "area": 16, "category_id": 2},
-            {"id": 104, "image_id": 2, "bbox": [2, 50.5, 48, 6], "iscrowd": 0, "area": 288, "category_id": 2},
-            {"id": 105, "image_id": 2, "bbox": [8, 6, 30, 26], "iscrowd": 0, "area": 780, "category_id": 3},
-            {"id": 106, "image_id": 2, "bbox": [5, 5, 0, 10], "iscrowd": 0, "area": 0, "category_id": 3},
-        ],
-        "categories": [{"id": 1, "name": "x"}, {"id": 2, "name": "y"}, {"id": 3, "name": "z"}],
-    }
-
-
-def write_coco(root: Path, data: dict | None = None, suffix: str = ".png") -> Path:
-    """The images of :func:`coco_dict` and its JSON; returns the JSON's path.
-
-    Grey images; object 101 is red in its left half and magenta in its right half (R - G = 255 on both, so
-    its extent shows in R - G and a mirror shows in B), object 105 is blue.
-    """
-    data = copy.deepcopy(data or coco_dict())
-    (root / "images" / "a").mkdir(parents=True)
-    pictures = {1: coco_image({(20, 24, 12, 16): RED, (32, 24, 12, 16): MAGENTA}),
-                2: coco_image({(8, 6, 30, 26): BLUE}), 3: coco_image({})}
-    for image in data["images"]:
-        image["file_name"] = str(Path(image["file_name"]).with_suffix(suffix))
-        cv2.imwrite(str(root / "images" / image["file_name"]), pictures[image["id"]])
-    path = root / "instances.json"
-    path.write_text(json.dumps(data, indent=1))
-    return path
-
-
 def test_coco_reader_keeps_boxes_and_skips_crowd_and_empty_ones(tmp_path):
     path = write_coco(tmp_path)
     report = LoadReport()

@@ -10,7 +10,7 @@ from conftest import compose_train
 from siamtrack.data.pairs import MixedPairs, TrackingPairs
 from siamtrack.data.sequence import Sequence
 from siamtrack.data.synthetic import SyntheticPairs
-from test_readers import write_got10k, write_vid
+from tiny_datasets import write_got10k, write_vid
 
 
 def fake_track(name: str, boxes) -> Sequence:

@@ -17,6 +17,7 @@ from siamtrack.eval.metrics import iou_xywh
 from siamtrack.eval.otb import load_otb, read_groundtruth
 from siamtrack.eval.report import format_table, save_json, save_plots
 from siamtrack.eval.runner import evaluate_trackers, run_benchmark, run_sequence
+from tiny_datasets import write_otb_sequence
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -168,16 +169,6 @@ def test_evaluate_trackers_and_reports(tmp_path):
 # ----------------------------------------------------------------------------- OTB reader
 
 
-def write_otb(root: Path, seq: Sequence, sep: str, name: str | None = None) -> Path:
-    folder = root / (name or seq.name)
-    (folder / "img").mkdir(parents=True)
-    for i in range(len(seq)):
-        cv2.imwrite(str(folder / "img" / f"{i + 1:04d}.jpg"), seq.frame(i))
-    lines = [sep.join(f"{v:g}" for v in box) for box in seq.boxes]
-    (folder / "groundtruth_rect.txt").write_text("\n".join(lines) + "\n\n")  # trailing blank line
-    return folder
-
-
 @pytest.mark.parametrize("sep", [",", "\t", " ", ", ", "  \t"])
 def test_read_groundtruth_separators(tmp_path, sep):
     path = tmp_path / "gt.txt"
@@ -198,7 +189,7 @@ def test_load_otb(tmp_path):
     clips = {sep_name: moving_square(length=4, seed=i, name=sep_name)
              for i, sep_name in enumerate(["b_comma", "a_tab", "c_space"])}
     for sep, clip in zip([",", "\t", " "], clips.values()):
-        write_otb(tmp_path, clip, sep)
+        write_otb_sequence(tmp_path, clip, sep, blank_line=True)
     seqs = load_otb(tmp_path)
     assert [s.name for s in seqs] == ["a_tab", "b_comma", "c_space"]
     for s in seqs:
@@ -208,7 +199,7 @@ def test_load_otb(tmp_path):
 
 
 def test_load_otb_count_mismatch(tmp_path):
-    folder = write_otb(tmp_path, moving_square(length=3), ",")
+    folder = write_otb_sequence(tmp_path, moving_square(length=3), ",", blank_line=True)
     (folder / "groundtruth_rect.txt").write_text("1,2,3,4\n1,2,3,4\n")
     with pytest.raises(ValueError, match="2 boxes for 3 frames"):
         load_otb(tmp_path)
@@ -222,7 +213,7 @@ def test_load_otb_count_mismatch(tmp_path):
 def test_eval_cli_end_to_end(tmp_path):
     root = tmp_path / "otb"
     for s in range(2):
-        write_otb(root, moving_square(length=12, seed=s, name=f"seq{s}"), ",\t"[s])
+        write_otb_sequence(root, moving_square(length=12, seed=s, name=f"seq{s}"), ",\t"[s], blank_line=True)
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "siamtrack.cli.eval", "bundle=null", "benchmark=otb", f"root={root}",
            "baselines=[ncc,static]", f"output={out}", f"hydra.run.dir={tmp_path / 'hydra'}", "progress=false"]

@@ -8,7 +8,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 
@@ -22,6 +21,7 @@ from siamtrack.eval.sweep import format_summary, metric_value, summarize_sweep
 from siamtrack.eval.vot import VotSettings
 from test_eval import moving_square
 from test_runtime_bundle import make_square_clip, make_toy_bundle
+from tiny_datasets import write_otb_sequence
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -178,25 +178,10 @@ def test_summarize_sweep(tmp_path):
 # ----------------------------------------------------------------------------- CLI
 
 
-def write_otb(root: Path, seq: Sequence, attributes: str | None = None) -> None:
-    folder = root / seq.name
-    (folder / "img").mkdir(parents=True)
-    for i in range(len(seq)):
-        cv2.imwrite(str(folder / "img" / f"{i + 1:04d}.png"), seq.frame(i))
-    np.savetxt(folder / "groundtruth_rect.txt", seq.boxes, fmt="%g", delimiter=",")
-    if attributes:
-        (folder / "attributes.txt").write_text(attributes)
-
-
-def run_cli(args: list[str], cwd: Path, env: dict) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, "-m", "siamtrack.cli.eval", *args, "progress=false", "threads=1"]
-    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=240, env=env)
-
-
 def test_cli_bundles_baselines_vot_attributes(tmp_path, toy_bundle, subprocess_env):
     root = tmp_path / "otb"
-    write_otb(root, textured_sequence("s0", n=10), attributes="fast_motion, occlusion")
-    write_otb(root, textured_sequence("s1", n=10, seed=1))
+    write_otb_sequence(root, textured_sequence("s0", n=10), suffix=".png", attributes="fast_motion, occlusion")
+    write_otb_sequence(root, textured_sequence("s1", n=10, seed=1), suffix=".png")
     attrs = tmp_path / "attrs.txt"
     attrs.write_text("s1: clutter\nghost: occlusion  # not in the benchmark\n")
     out = tmp_path / "out"
@@ -232,7 +217,7 @@ def test_cli_rejects_bad_overrides(tmp_path, toy_bundle, subprocess_env):
 
 def test_cli_multirun_sweep_summary(tmp_path, toy_bundle, subprocess_env):
     root = tmp_path / "otb"
-    write_otb(root, square_sequence("s0", n=8))
+    write_otb_sequence(root, square_sequence("s0", n=8), suffix=".png")
     sweep = tmp_path / "sweep"
     proc = run_cli(["-m", f"bundle={toy_bundle}", "baselines=[]", "benchmark=otb", f"root={root}",
                     "protocols=[ope]", "tracker.window_influence=0.0,1.0", f"hydra.sweep.dir={sweep}"],

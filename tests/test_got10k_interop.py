@@ -14,6 +14,7 @@ from siamtrack.data.sequence import Sequence
 from siamtrack.eval.baselines import TemplateMatchingTracker
 from siamtrack.eval.otb import load_otb
 from siamtrack.eval.runner import run_sequence
+from tiny_datasets import write_otb_sequence
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -36,16 +37,6 @@ def textured_clip(name: str, seed: int, length: int = 15) -> Sequence:
     return Sequence(name=name, boxes=np.array(boxes), frames=frames)
 
 
-def write_otb_layout(root: Path, clips: list[Sequence]) -> None:
-    # got10k's OTB dataset reads <name>/img/*.jpg and only knows the official sequence names.
-    for clip in clips:
-        (root / clip.name / "img").mkdir(parents=True)
-        for i in range(len(clip)):
-            cv2.imwrite(str(root / clip.name / "img" / f"{i + 1:04d}.jpg"), clip.frame(i),
-                        [cv2.IMWRITE_JPEG_QUALITY, 95])
-        np.savetxt(root / clip.name / "groundtruth_rect.txt", clip.boxes, fmt="%.2f", delimiter=",")
-
-
 def test_pil_to_bgr():
     from PIL import Image
 
@@ -65,7 +56,8 @@ def test_toolkit_runs_wrapper_and_agrees_on_auc(tmp_path):
     from siamtrack.eval.got10k_interop import got10k_tracker, offline_otb_experiment, score_toolkit_results
 
     root = tmp_path / "otb"
-    write_otb_layout(root, [textured_clip("Basketball", 0), textured_clip("Biker", 1)])
+    for clip in (textured_clip("Basketball", 0), textured_clip("Biker", 1)):  # the toolkit knows only official names
+        write_otb_sequence(root, clip, fmt="{:.2f}")
     wrapper = got10k_tracker(TemplateMatchingTracker, name="ncc")
     assert isinstance(wrapper, ToolkitTracker) and wrapper.is_deterministic
 

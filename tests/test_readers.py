@@ -4,94 +4,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 
 from siamtrack.data.readers import (AnnotationError, LoadReport, load_dataset, load_folders, load_got10k, load_vid,
                                     parse_boxes)
-from siamtrack.data.sequences import render_sequence
-
-FRAME = (72, 96)  # (H, W): tiny frames keep these tests fast
-
-
-def clip(index: int, length: int):
-    seq = render_sequence(seed=9, index=index, length=length, frame_size=FRAME)
-    assert not np.isnan(seq.boxes).any()
-    return seq
-
-
-def write_frames(folder: Path, seq, pattern: str = "{:08d}.jpg", start: int = 1) -> None:
-    folder.mkdir(parents=True, exist_ok=True)
-    for t in range(len(seq)):
-        cv2.imwrite(str(folder / pattern.format(t + start)), seq.frame(t))
-
-
-def box_lines(boxes: np.ndarray, sep: str = ",") -> str:
-    return "".join(sep.join(f"{v:.2f}" for v in b) + "\n" for b in boxes)
-
-
-def write_got10k(root: Path, split: str = "train", n: int = 3, length: int = 12) -> list[str]:
-    """GOT-10k layout; in each sequence frame 3 is marked absent and frame 5 has cover 0."""
-    names = []
-    for i in range(n):
-        name = f"GOT-10k_{split.capitalize()}_{i + 1:06d}"
-        folder = root / split / name
-        seq = clip(i, length)
-        write_frames(folder, seq)
-        (folder / "groundtruth.txt").write_text(box_lines(seq.boxes))
-        absence = np.zeros(length, int)
-        absence[3] = 1
-        cover = np.full(length, 8)
-        cover[5] = 0
-        (folder / "absence.label").write_text("".join(f"{v}\n" for v in absence))
-        (folder / "cover.label").write_text("".join(f"{v}\n" for v in cover))
-        names.append(name)
-    (root / split / "list.txt").write_text("\n".join(names) + "\n")
-    return names
-
-
-def write_otb(root: Path, length: int = 10) -> None:
-    """Two OTB-style sequences: img/ + tab-separated groundtruth_rect.txt; frames in place + spaces."""
-    a, b = clip(0, length), clip(1, length)
-    write_frames(root / "Alpha" / "img", a, "{:04d}.jpg")
-    (root / "Alpha" / "groundtruth_rect.txt").write_text(box_lines(a.boxes, "\t"))
-    write_frames(root / "Beta", b, "{:04d}.png")
-    (root / "Beta" / "groundtruth.txt").write_text(box_lines(b.boxes, " "))
-
-
-def write_vot(root: Path, length: int = 10) -> np.ndarray:
-    """Two VOT-style sequences: color/ + polygons; frames in place + rectangles. Returns the polygon boxes."""
-    a, b = clip(2, length), clip(3, length)
-    write_frames(root / "ball" / "color", a)
-    x, y, w, h = a.boxes.T
-    # A diamond inscribed in each box: its axis-aligned bounding box is the box itself.
-    poly = np.stack([x + w / 2, y, x + w, y + h / 2, x + w / 2, y + h, x, y + h / 2], 1)
-    (root / "ball" / "groundtruth.txt").write_text("".join(",".join(f"{v:.3f}" for v in p) + "\n" for p in poly))
-    write_frames(root / "car", b)
-    (root / "car" / "groundtruth.txt").write_text(box_lines(b.boxes))
-    (root / "list.txt").write_text("ball\ncar\n")
-    return a.boxes
-
-
-VID_OBJECT = ("<object><trackid>{tid}</trackid><name>n01</name><bndbox><xmax>{x2}</xmax><xmin>{x1}</xmin>"
-              "<ymax>{y2}</ymax><ymin>{y1}</ymin></bndbox><occluded>0</occluded><generated>0</generated></object>\n")
-
-
-def write_vid(root: Path, length: int = 8) -> None:
-    """One VID video with two tracks: track 0 in every frame, track 3 only in frames 2..5."""
-    seq = clip(4, length)
-    rel = Path("ILSVRC2015_VID_train_0000") / "ILSVRC2015_train_00000000"
-    write_frames(root / "Data" / "VID" / "train" / rel, seq, "{:06d}.JPEG", start=0)
-    ann = root / "Annotations" / "VID" / "train" / rel
-    ann.mkdir(parents=True)
-    for t, (x, y, w, h) in enumerate(seq.boxes):
-        objs = VID_OBJECT.format(tid=0, x1=int(x), y1=int(y), x2=int(x + w), y2=int(y + h))
-        if 2 <= t <= 5:
-            objs += VID_OBJECT.format(tid=3, x1=5, y1=6, x2=25, y2=30)
-        (ann / f"{t:06d}.xml").write_text(f"<annotation>\n<folder>{rel}</folder>\n<filename>{t:06d}</filename>\n"
-                                          f"<size><width>{FRAME[1]}</width><height>{FRAME[0]}</height></size>\n"
-                                          f"{objs}</annotation>\n")
+from tiny_datasets import FRAME, clip, write_got10k, write_otb, write_vid, write_vot
 
 
 # ---------------------------------------------------------------- the layouts
