@@ -5,9 +5,10 @@ The digests below were computed at commit 47828eb (``TrackingPairs`` calling
 folders of :mod:`tiny_datasets`: the pair sources built directly (every
 layout, the real-data extras, negatives) and built from each data config
 (``data=<layout> data.root=...``, ``data=mix`` with every root set), train and
-val. A digest that changes means seeded runs on real data no longer
-reproduce: fix the code, do not update the digest (unless numpy or OpenCV
-themselves changed their output, which the message then has to say).
+val; the otb, vot and vid configs differ from got10k's only in values that
+``test_data_configs.py`` pins. A digest that changes means seeded runs on real
+data no longer reproduce: fix the code, do not update the digest (unless numpy
+or OpenCV themselves changed their output, which the message then has to say).
 """
 
 from __future__ import annotations
@@ -37,9 +38,6 @@ EXPECTED = {
     "coco": "9b31c6a6fcefa8352a6417277f599526c0350a79",
     "coco_negatives": "b81a1ee611315870f41069f9e8157d1e34eb250f",
     "config_got10k": "cb01fe816ee61f7e6c1afbcf6ebba7cb15b02044",
-    "config_otb": "a8ed0c9dcc967aa9ed12d0de356d674e30815ea6",
-    "config_vot": "59bbc69bed91ea04e37b1d523c18acb1ac77d539",
-    "config_vid": "f66708708a99aa63d1c510b4612d70bd4b9e64dd",
     "config_lasot": "8e37b912e3a56a912ea388f441e8f3a8a64608e0",
     "config_coco": "80645264b3da330411b1c9220ef40c0ec3971d60",
     "config_mix": "616d307fb4f0ab0dc5fa78102fef18e5977e0ebe",
