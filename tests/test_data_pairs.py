@@ -131,5 +131,5 @@ def test_trainer_trains_on_a_got10k_folder(tmp_path):
 def test_a_missing_root_is_explained():
     from hydra.utils import instantiate
 
-    with pytest.raises(Exception, match=r"needs a root folder \(data.root=<folder>\)"):
+    with pytest.raises(Exception, match=r"dataset 'got10k' needs a root folder \(data.root=<folder> to train on it"):
         instantiate(compose_train("data=got10k").data.train)

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from siamtrack.data.readers import (AnnotationError, LoadReport, load_dataset, load_folders, load_got10k, load_vid,
-                                    parse_boxes)
+from siamtrack.data.readers import AnnotationError, LoadReport, load_folders, load_got10k, load_vid, parse_boxes
+from siamtrack.data.registry import READERS
 from tiny_datasets import FRAME, clip, write_got10k, write_otb, write_vid, write_vot
 
 
@@ -37,7 +37,7 @@ def test_otb_style_reader_handles_img_folders_frames_in_place_and_separators(tmp
 
 def test_vot_reader_converts_polygons_to_axis_aligned_boxes(tmp_path):
     boxes = write_vot(tmp_path)
-    seqs = load_dataset("vot", tmp_path)
+    seqs = READERS["vot"](tmp_path)
     assert [s.name for s in seqs] == ["ball", "car"]
     np.testing.assert_allclose(seqs[0].boxes, boxes, atol=0.002)
     assert "color" in seqs[0].frame_paths[0]
@@ -122,7 +122,7 @@ def test_unreadable_frame_names_the_path(tmp_path):
 def test_missing_root_or_layout_is_explained(tmp_path):
     with pytest.raises(FileNotFoundError, match="no <seq>/groundtruth.txt"):
         load_got10k(tmp_path)
-    with pytest.raises(ValueError, match="unknown dataset layout"):
-        load_dataset("nonsense", tmp_path)
+    with pytest.raises(ValueError, match="unknown dataset 'nonsense'; registered: coco, got10k, lasot, otb"):
+        READERS["nonsense"](tmp_path)
     with pytest.raises(ValueError, match="needs a root"):
-        load_dataset("got10k", None)
+        READERS["got10k"](None)

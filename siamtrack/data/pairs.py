@@ -23,7 +23,8 @@ import torch
 from torch.utils.data import Dataset
 
 from siamtrack.data.augment import Effect, check_search_scale_from, crop_pair, log_uniform, normalise_options
-from siamtrack.data.readers import AnnotatedImages, LoadReport, load_coco, load_dataset
+from siamtrack.data.readers import AnnotatedImages, LoadReport
+from siamtrack.data.registry import READERS, sequence_reader
 from siamtrack.data.sequence import Sequence
 from siamtrack.data.synthetic import PairConfig, pair_to_item
 
@@ -193,9 +194,12 @@ class TrackingPairs(Dataset):
     """Exemplar/search pairs from the tracks of a real dataset.
 
     Args:
-        layout: ``got10k``, ``otb``, ``vot``, ``vid`` or ``lasot`` (see :mod:`siamtrack.data.readers`).
+        layout: A sequence reader's name in :data:`~siamtrack.data.registry.READERS`: ``got10k``,
+            ``otb``, ``vot``, ``vid``, ``lasot`` (see :mod:`siamtrack.data.readers`) or any registered one.
         root: Dataset folder.
-        split: ``train`` or ``val`` (GOT-10k, VID); ``train`` or ``test`` (LaSOT).
+        split: One of the reader's splits: ``train`` or ``val`` (GOT-10k, VID); ``train`` or ``test`` (LaSOT);
+            ignored by a reader without splits. Reader options that are :class:`RealPairConfig` fields
+            (GOT-10k: ``min_cover``) come from this sampler's options.
         seed: Stream seed; item ``i`` is a pure function of ``(seed, i)`` and the dataset.
         length: Items per epoch.
         sequences: Already-read tracks instead of ``layout``/``root`` (tests, custom readers).
@@ -221,11 +225,14 @@ class TrackingPairs(Dataset):
         cfg = self.config
         report = LoadReport()
         if sequences is None:
-            sequences = load_dataset(layout, root, split, cfg.min_cover, report)
+            reader = sequence_reader(layout)
+            sequences = reader(root, split=split, report=report, **{k: getattr(cfg, k) for k in reader.options
+                                                                   if hasattr(cfg, k)})
         else:
             report.sequences, report.frames = len(sequences), sum(len(s) for s in sequences)
             report.absent = sum(int(np.isnan(s.boxes[:, 0]).sum()) for s in sequences)
-        self.name = name or (f"{layout}:{root}" + (f" ({split})" if layout in ("got10k", "vid", "lasot") else ""))
+        splits = READERS[layout].splits if layout in READERS else ()
+        self.name = name or (f"{layout}:{root}" + (f" ({split})" if splits else ""))
         self.seed, self.length = int(seed), int(length)
         self.tracks: list[Sequence] = []
         self.usable: list[np.ndarray] = []  # per track: indices of usable frames, ascending
@@ -303,6 +310,8 @@ class StillPairs(Dataset):
     Args:
         root: Image folder (COCO ``file_name`` is relative to it).
         annotations: COCO instances JSON file.
+        source: An image reader's name in :data:`~siamtrack.data.registry.READERS` (``coco``);
+            ``annotations`` is passed to it when given.
         seed: Stream seed; item ``i`` is a pure function of ``(seed, i)`` and the dataset.
         length: Items per epoch.
         images: Already-read boxes instead of ``root``/``annotations`` (tests, custom readers).
@@ -323,20 +332,21 @@ class StillPairs(Dataset):
 
     def __init__(self, root: str | None = None, annotations: str | None = None, seed: int = 0,
                  length: int = 100_000, images: AnnotatedImages | None = None, name: str | None = None,
-                 verbose: bool = True, **options: Any):
+                 verbose: bool = True, source: str = "coco", **options: Any):
         options, ignored = split_options(options)
         self.config = normalise_options(RealPairConfig, STILL_DEFAULTS, options, "still-image data")
         cfg = self.config
         report = LoadReport()
         if images is None:
-            if not root or not annotations:
-                raise ValueError("COCO pairs need an image folder and an annotation file: data.root=<images> "
-                                 "data.annotations=<instances.json> (data=mix: data.coco_root, data.coco_annotations)")
-            images = load_coco(root, annotations, report)
+            reader = READERS[source]
+            if reader.kind != "images":
+                raise ValueError(f"StillPairs(source={source!r}): {source} reads sequences, not still images; "
+                                 f"train on it with TrackingPairs (data={source})")
+            images = reader(root, report=report, **({"annotations": annotations} if annotations else {}))
         else:
             report.sequences, report.frames = len(images), len(images.image_paths)
         self.images = images
-        self.name = name or (f"coco:{root} ({images.name})" if root else images.name)
+        self.name = name or (f"{source}:{root} ({images.name})" if root else images.name)
         self.seed, self.length = int(seed), int(length)
         keep, counts = filter_boxes(images.boxes, cfg)
         self.objects = np.flatnonzero(keep)  # usable box indices

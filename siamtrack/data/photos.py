@@ -3,9 +3,9 @@
 Numpy + cv2 only (no torch), so the photo benchmark can be built by the
 evaluation code.
 
-A :class:`PhotoLibrary` lists a folder recursively (``.jpg``, ``.jpeg``,
-``.png``, ``.bmp`` in any letter case; natural-sorted relative paths, so the
-order, and with it every pair, is the same on every machine), decodes every
+A :class:`PhotoLibrary` lists a folder recursively (the image suffixes of
+:mod:`siamtrack.image_files` in any letter case; natural-sorted relative paths,
+so the order, and with it every pair, is the same on every machine), decodes every
 file once at start-up (the decode check: :func:`~siamtrack.data.sequence.read_frame`,
 which also refuses a JPEG cut short), and keeps the photos, downscaled so
 the longest side is at most ``max_side``, in a per-process cache.
@@ -33,7 +33,6 @@ from __future__ import annotations
 import hashlib
 import importlib.util
 import os
-import re
 import time
 from collections import OrderedDict
 from pathlib import Path
@@ -42,8 +41,8 @@ import cv2
 import numpy as np
 
 from siamtrack.data.sequence import FrameReadError, read_frame
+from siamtrack.image_files import IMAGE_SUFFIXES, is_image_file, natural_key
 
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp")
 PACKAGED_PREFIX = "skimage:"
 
 #: scikit-image's real photographs (file stems under ``skimage/data``) by use. The stereo pair
@@ -54,11 +53,6 @@ PHOTO_SPLITS: dict[str, tuple[str, ...]] = {
     "val": ("astronaut", "motorcycle_left", "motorcycle_right", "brick", "moon"),
     "eval": ("coffee", "rocket", "chelsea", "camera", "coins", "gravel"),
 }
-
-
-def natural_key(text: str) -> list:
-    """Sort key that orders digit runs by value (``img2`` before ``img10``), ties broken by the text itself."""
-    return [(0, int(part), part) if part.isdigit() else (1, part.lower(), part) for part in re.split(r"(\d+)", text)]
 
 
 def list_images(root: str | Path) -> list[str]:
@@ -76,7 +70,7 @@ def list_images(root: str | Path) -> list[str]:
     for folder, dirs, files in os.walk(root):
         dirs.sort()
         rel = Path(folder).relative_to(root)
-        found += [(rel / f).as_posix() for f in files if f.lower().endswith(IMAGE_SUFFIXES)]
+        found += [(rel / f).as_posix() for f in files if is_image_file(f)]
     if not found:
         raise ValueError(f"no image files ({', '.join(IMAGE_SUFFIXES)}, any case) in {root} or its subfolders")
     return sorted(found, key=natural_key)

@@ -6,18 +6,16 @@ without pulling in torch.
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 from typing import Iterator
 
 import cv2
 import numpy as np
 
-__all__ = ["IMAGE_EXTENSIONS", "TARGET_COLOURS", "BAD_FRAME_POLICIES", "FrameError", "FrameReader", "decode_image",
-           "list_image_files", "draw_box", "target_colour", "VideoSink"]
+from siamtrack.image_files import IMAGE_SUFFIXES, list_image_files
 
-#: Image suffixes (lower case) recognised in a frame folder.
-IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".pgm")
+__all__ = ["TARGET_COLOURS", "BAD_FRAME_POLICIES", "FrameError", "FrameReader", "decode_image", "draw_box",
+           "target_colour", "VideoSink"]
 
 #: Frame rate assumed when a source does not report one (image folders).
 DEFAULT_FPS = 30.0
@@ -60,24 +58,6 @@ def decode_image(path: str | Path) -> np.ndarray:
     return image
 
 
-def _natural_key(path: Path) -> list:
-    # "frame2.jpg" before "frame10.jpg": datasets do not always zero-pad.
-    return [int(tok) if tok.isdigit() else tok.lower() for tok in re.split(r"(\d+)", path.name)]
-
-
-def list_image_files(folder: str | Path) -> list[Path]:
-    """Image files directly inside ``folder``, in natural (numeric-aware) order.
-
-    Raises:
-        FileNotFoundError: if ``folder`` does not exist.
-    """
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise FileNotFoundError(f"frame folder {folder} does not exist")
-    files = [p for p in folder.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_EXTENSIONS]
-    return sorted(files, key=_natural_key)
-
-
 class FrameReader:
     """Iterate ``[H, W, 3]`` uint8 BGR frames of a video file or an image folder.
 
@@ -91,7 +71,7 @@ class FrameReader:
 
     Args:
         source: Path to a video file (read with ``cv2.VideoCapture``) or to a
-            folder of images (sorted naturally by file name).
+            folder of images (:func:`~siamtrack.image_files.list_image_files`: natural order).
         on_bad_frame: ``"error"`` or ``"skip"``.
 
     Raises:
@@ -116,7 +96,7 @@ class FrameReader:
             self.files = list_image_files(self.source)
             if not self.files:
                 raise ValueError(f"input folder {self.source} holds no images "
-                                 f"(looked for {', '.join(IMAGE_EXTENSIONS)})")
+                                 f"(looked for {', '.join(IMAGE_SUFFIXES)})")
             self.fps = DEFAULT_FPS
             self._count = len(self.files)
         else:
