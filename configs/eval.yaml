@@ -3,6 +3,7 @@
 #   siamtrack-eval bundle=[exported/a,exported/b] name=[a,b]
 #   siamtrack-eval bundle=null benchmark=otb root=/data/OTB100 baselines=[ncc,static]
 #   siamtrack-eval bundle=exported/demo benchmark=got10k root=/data/GOT-10k split=val   (+ AO, SR0.50, SR0.75)
+#   siamtrack-eval bundle=exported/demo benchmark=lasot root=/data/LaSOTBenchmark      (split=test; or vot, vid)
 #   siamtrack-eval bundle=exported/demo benchmark=photos baselines=[ncc,mil]   (clips cut from real photos)
 # Sweep tracker hyper-parameters without re-exporting (Hydra multirun; summary after the last job):
 #   siamtrack-eval -m bundle=exported/demo baselines=[] tracker.window_influence=0.1,0.3 sweep.metric=auc
@@ -22,11 +23,14 @@ tracker:
   lr: null                 # SiamRPN
 tracker_allow_new: false
 
-benchmark: synthetic   # synthetic | photos | otb | got10k
-root: null             # photos: a folder of photos to cut the clips from instead of photo_split;
-                       # otb: folder holding <name>/img/*.jpg + <name>/groundtruth_rect.txt;
-                       # got10k: folder holding <split>/<seq>/00000001.jpg ... + groundtruth.txt, cover.label
-split: val             # got10k: the split folder under root (val; train works too; test has no ground truth)
+benchmark: synthetic   # any sequence reader of siamtrack.data.registry.READERS: synthetic | photos | otb | vot
+                       # | got10k | vid | lasot (the datasets training reads; a new one: siamtrack/data/readers/)
+root: null             # the benchmark's folder: otb: <name>/img/*.jpg + <name>/groundtruth_rect.txt;
+                       # vot: <name>/color/*.jpg + groundtruth.txt; got10k: <split>/<seq>/00000001.jpg ... +
+                       # groundtruth.txt, cover.label; lasot: <class>/<seq>/img/ + groundtruth.txt + flag files;
+                       # vid: Annotations/VID/ + Data/VID/; photos: a folder of photos instead of photo_split
+split: null            # got10k, vid (val | train), lasot (test | train); null: the benchmark's evaluation split
+                       # (got10k, vid: val; lasot: test); got10k's test split has no ground truth
 attributes: null       # optional per-sequence tags file ("name tag tag" lines or JSON {name: [tags]})
 photo_split: eval      # photos: scikit-image's photos of this split (eval: never trained on | val | train)
 seed: 0                # synthetic, photos: generator seed

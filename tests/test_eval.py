@@ -11,10 +11,11 @@ import cv2
 import numpy as np
 import pytest
 
+from siamtrack.data.readers import AnnotationError, parse_boxes
+from siamtrack.data.registry import READERS
 from siamtrack.data.sequence import Sequence
 from siamtrack.eval.baselines import StaticTracker, TemplateMatchingTracker, make_baseline
 from siamtrack.eval.metrics import iou_xywh
-from siamtrack.eval.otb import load_otb, read_groundtruth
 from siamtrack.eval.report import format_table, save_json, save_plots
 from siamtrack.eval.runner import evaluate_trackers, run_benchmark, run_sequence
 from tiny_datasets import write_otb_sequence
@@ -170,41 +171,43 @@ def test_evaluate_trackers_and_reports(tmp_path):
 
 
 @pytest.mark.parametrize("sep", [",", "\t", " ", ", ", "  \t"])
-def test_read_groundtruth_separators(tmp_path, sep):
+def test_groundtruth_separators(tmp_path, sep):
     path = tmp_path / "gt.txt"
     path.write_text(f"1{sep}2.5{sep}30{sep}40\n  5{sep}6{sep}7{sep}8  \n")
-    np.testing.assert_array_equal(read_groundtruth(path), [[1, 2.5, 30, 40], [5, 6, 7, 8]])
+    np.testing.assert_array_equal(parse_boxes(path), [[1, 2.5, 30, 40], [5, 6, 7, 8]])
 
 
 @pytest.mark.parametrize("bad", ["1,2,x,4", "1,2,3", "1,2,3,4,5"])
-def test_read_groundtruth_malformed_names_file_and_line(tmp_path, bad):
+def test_malformed_groundtruth_names_file_and_line(tmp_path, bad):
     path = tmp_path / "groundtruth_rect.txt"
     path.write_text(f"1,2,3,4\n\n{bad}\n")
-    with pytest.raises(ValueError, match=r"groundtruth_rect\.txt: line 3") as err:
-        read_groundtruth(path)
+    with pytest.raises(AnnotationError, match=r"groundtruth_rect\.txt: line 3") as err:
+        parse_boxes(path)
     assert str(path) in str(err.value)
 
 
-def test_load_otb(tmp_path):
+def test_otb_benchmark_reader(tmp_path):
     clips = {sep_name: moving_square(length=4, seed=i, name=sep_name)
              for i, sep_name in enumerate(["b_comma", "a_tab", "c_space"])}
     for sep, clip in zip([",", "\t", " "], clips.values()):
-        write_otb_sequence(tmp_path, clip, sep, blank_line=True)
-    seqs = load_otb(tmp_path)
+        write_otb_sequence(tmp_path, clip, sep, blank_line=True, attributes="occlusion, fast_motion" if
+                           clip.name == "a_tab" else None)
+    seqs = READERS["otb"](tmp_path)
     assert [s.name for s in seqs] == ["a_tab", "b_comma", "c_space"]
     for s in seqs:
         assert s.frames is None and len(s.frame_paths) == 4  # read lazily
         np.testing.assert_array_equal(s.boxes, clips[s.name].boxes)
         assert s.frame(3).shape == (120, 160, 3)
+    assert seqs[0].attributes == ("occlusion", "fast_motion") and seqs[1].attributes == ()  # <seq>/attributes.txt
 
 
-def test_load_otb_count_mismatch(tmp_path):
+def test_otb_benchmark_count_mismatch(tmp_path):
     folder = write_otb_sequence(tmp_path, moving_square(length=3), ",", blank_line=True)
     (folder / "groundtruth_rect.txt").write_text("1,2,3,4\n1,2,3,4\n")
-    with pytest.raises(ValueError, match="2 boxes for 3 frames"):
-        load_otb(tmp_path)
+    with pytest.raises(AnnotationError, match=r"groundtruth_rect.txt: fewer boxes \(2\) than frames \(3\)"):
+        READERS["otb"](tmp_path)
     with pytest.raises(FileNotFoundError):
-        load_otb(tmp_path / "nowhere")
+        READERS["otb"](tmp_path / "nowhere")
 
 
 # ----------------------------------------------------------------------------- CLI + imports
@@ -237,9 +240,10 @@ def test_eval_cli_rejects_nothing_to_do(tmp_path):
 
 def test_eval_package_does_not_import_torch():
     code = ("import sys, siamtrack.eval, siamtrack.eval.metrics, siamtrack.eval.baselines, "
-            "siamtrack.eval.runner, siamtrack.eval.otb, siamtrack.eval.report, siamtrack.cli.eval, "
+            "siamtrack.eval.runner, siamtrack.eval.report, siamtrack.cli.eval, siamtrack.data.registry, "
             "siamtrack.eval.vot, siamtrack.eval.detection, siamtrack.eval.sweep, siamtrack.eval.bundles, "
             "siamtrack.eval.got10k_interop, siamtrack.runtime; "
+            "siamtrack.data.registry.READERS['synthetic'](num_sequences=1, length=2); "  # imports every reader
             "bad = [m for m in ('torch', 'torchvision') if m in sys.modules]; "
             "assert not bad, bad")
     proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)

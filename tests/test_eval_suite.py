@@ -21,7 +21,7 @@ from siamtrack.eval.sweep import format_summary, metric_value, summarize_sweep
 from siamtrack.eval.vot import VotSettings
 from test_eval import moving_square
 from test_runtime_bundle import make_square_clip, make_toy_bundle
-from tiny_datasets import write_otb_sequence
+from tiny_datasets import write_got10k, write_lasot, write_otb_sequence, write_vid, write_vot
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -178,6 +178,11 @@ def test_summarize_sweep(tmp_path):
 # ----------------------------------------------------------------------------- CLI
 
 
+def run_cli(args: list[str], cwd: Path, env: dict) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "-m", "siamtrack.cli.eval", *args, "progress=false", "threads=1"]
+    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=240, env=env)
+
+
 def test_cli_bundles_baselines_vot_attributes(tmp_path, toy_bundle, subprocess_env):
     root = tmp_path / "otb"
     write_otb_sequence(root, textured_sequence("s0", n=10), suffix=".png", attributes="fast_motion, occlusion")
@@ -234,7 +239,7 @@ def test_cli_multirun_sweep_summary(tmp_path, toy_bundle, subprocess_env):
 
 
 def test_load_attributes_formats(tmp_path):
-    from siamtrack.eval.otb import apply_attributes, load_attributes
+    from siamtrack.data.readers import apply_attributes, load_attributes
 
     text = tmp_path / "a.txt"
     text.write_text("# name then tags\nBasketball occlusion\tfast_motion\nBiker: scale_variation, clutter\nBolt\n")
@@ -247,3 +252,37 @@ def test_load_attributes_formats(tmp_path):
     seqs = [textured_sequence("Basketball", n=2), textured_sequence("Other", n=2, attributes=("x",))]
     assert apply_attributes(seqs, attrs) == ["Biker"]
     assert seqs[0].attributes == ("occlusion",) and seqs[1].attributes == ("x",)
+
+
+@pytest.mark.parametrize("benchmark, write, split, names", [
+    ("got10k", lambda root: write_got10k(root, "val", n=2, length=8), None,
+     ["GOT-10k_Val_000001", "GOT-10k_Val_000002"]),
+    ("lasot", write_lasot, None, ["cat-2"]),                  # split=null: LaSOT's evaluation split, test
+    ("lasot", write_lasot, "train", ["dog-1", "cat-1"]),
+    ("vot", write_vot, None, ["ball", "car"]),
+    ("vid", lambda root: write_vid(root, split="val"), None,
+     ["ILSVRC2015_VID_val_0000/ILSVRC2015_val_00000000/0", "ILSVRC2015_VID_val_0000/ILSVRC2015_val_00000000/3"]),
+])
+def test_eval_cli_reads_every_training_layout(benchmark, write, split, names, tmp_path, toy_bundle, capsys):
+    # siamtrack-eval's own config and entry function, composed in-process (a subprocess adds seconds).
+    from hydra import compose, initialize_config_dir
+
+    from siamtrack.cli._hydra import CONFIG_DIR
+    from siamtrack.cli.eval import _eval
+
+    root, out = tmp_path / benchmark, tmp_path / "out"
+    write(root)
+    overrides = [f"bundle={toy_bundle}", "name=toy", "baselines=[static]", f"benchmark={benchmark}", f"root={root}",
+                 "vot.eao_range=[2,8]", f"output={out}", "progress=false", "threads=1"]
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        cfg = compose("eval", overrides=overrides + ([f"split={split}"] if split else []))
+    _eval(cfg)
+    stdout = capsys.readouterr().out
+    assert f"benchmark {benchmark}: {len(names)} sequences" in stdout
+    # VID's track 3 appears in frame 2: it is evaluated from there
+    assert ("1 sequence(s) whose target appears after frame 0 start at its first box" in stdout) == (benchmark == "vid")
+    trackers = json.loads((out / "results.json").read_text())["trackers"]
+    assert list(trackers) == ["toy", "static"]
+    assert [s["name"] for s in trackers["toy"]["sequences"]] == names
+    assert trackers["toy"]["vot"]["aggregate"]["eao_range"] == [2, 8]  # default protocols: ope + vot
+    assert ("got10k" in trackers["toy"]) == (benchmark == "got10k")  # benchmark=got10k implies its protocol

@@ -12,7 +12,7 @@ import pytest
 
 from siamtrack.data.sequence import Sequence
 from siamtrack.eval.baselines import TemplateMatchingTracker
-from siamtrack.eval.otb import load_otb
+from siamtrack.data.readers import load_otb
 from siamtrack.eval.runner import run_sequence
 from tiny_datasets import write_otb_sequence
 

@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 import pytest
 
+from siamtrack.data.readers import LoadReport, load_got10k
 from siamtrack.eval.baselines import StaticTracker
 from siamtrack.eval.metrics import evaluate_sequence
 from siamtrack.eval.runner import run_benchmark
@@ -111,11 +112,9 @@ def toolkit(tmp_path_factory):
 
 
 def test_siamtrack_got10k_protocol_equals_experiment_got10k(toolkit):
-    from siamtrack.eval.got10k_interop import load_got10k_benchmark
-
     root, _, report = toolkit
     overall = report["scripted"]["overall"]
-    sequences = load_got10k_benchmark(root, "val")
+    sequences = load_got10k(root, "val")
     result = run_benchmark(ScriptedTracker, sequences, progress=False, detection=None, got10k=True)
     got = result.got10k
     # The hand-computed IoUs, pooled: the toolkit and siamtrack both reproduce them.
@@ -138,10 +137,10 @@ def test_siamtrack_got10k_protocol_equals_experiment_got10k(toolkit):
 
 
 def test_score_toolkit_results_reads_the_got10k_layout(toolkit):
-    from siamtrack.eval.got10k_interop import load_got10k_benchmark, read_toolkit_results, score_toolkit_results
+    from siamtrack.eval.got10k_interop import read_toolkit_results, score_toolkit_results
 
     root, results, report = toolkit
-    sequences = load_got10k_benchmark(root, "val")
+    sequences = load_got10k(root, "val")
     for name in ("scripted", "static"):
         got, per_seq = score_toolkit_results(results / name, sequences, protocol="got10k")
         overall = report[name]["overall"]
@@ -163,7 +162,7 @@ def test_repetitions_are_pooled_like_the_toolkit(toolkit, tmp_path):
     # A "stochastic" tracker's three repetitions in ExperimentGOT10k's layout, written by hand.
     from got10k.experiments import ExperimentGOT10k
 
-    from siamtrack.eval.got10k_interop import load_got10k_benchmark, score_toolkit_results
+    from siamtrack.eval.got10k_interop import score_toolkit_results
 
     root, _, _ = toolkit
     rng = np.random.default_rng(1)
@@ -181,7 +180,7 @@ def test_repetitions_are_pooled_like_the_toolkit(toolkit, tmp_path):
         np.savetxt(folder / f"{name}_time.txt", times, fmt="%.8f", delimiter=",")
     experiment = ExperimentGOT10k(str(root), subset="val", result_dir=str(results), report_dir=str(tmp_path / "r"))
     overall = experiment.report(["noisy"])["noisy"]["overall"]
-    got, per_seq = score_toolkit_results(results / "GOT-10k" / "noisy", load_got10k_benchmark(root, "val"),
+    got, per_seq = score_toolkit_results(results / "GOT-10k" / "noisy", load_got10k(root, "val"),
                                          protocol="got10k")
     assert [s.num_runs for s in per_seq] == [3, 3, 3] and got.num_frames == 3 * 13
     assert 0.1 < got.ao < 0.9
@@ -205,7 +204,8 @@ def test_siamtrack_eval_benchmark_got10k(toolkit, tmp_path, capsys):
                                          "split=val", "protocols=[ope]", f"output={out}", "progress=false"])
     _eval(cfg)
     stdout = capsys.readouterr().out
-    header = stdout.splitlines()[0].split()
+    assert stdout.splitlines()[0] == "benchmark got10k: 3 sequences, 18 frames"  # what was read, then the table
+    header = stdout.splitlines()[1].split()
     assert header[:9] == ["tracker", "AUC", "P@20", "NP@.2", "SR@.5", "CLE", "AO", "SR0.50", "SR0.75"]
     assert "GOT-10k protocol" in stdout
     static = json.loads((out / "results.json").read_text())["trackers"]["static"]["got10k"]["aggregate"]
@@ -216,12 +216,12 @@ def test_siamtrack_eval_benchmark_got10k(toolkit, tmp_path, capsys):
     assert "got10k_ao" in (out / "sequences.csv").read_text().splitlines()[0]
 
 
-def test_absent_but_visible_frames_are_reported(tmp_path, capsys):
-    from siamtrack.eval.got10k_interop import load_got10k_benchmark
-
+def test_absent_but_visible_frames_are_reported(tmp_path):
     root = write_got10k(tmp_path / "data")
     folder = root / "val" / "GOT-10k_Val_000002"
     (folder / "absence.label").write_text("0\n0\n1\n0\n0\n")  # absent, but cover still 8
-    sequences = load_got10k_benchmark(root, "val")
-    assert "GOT-10k_Val_000002 (1)" in capsys.readouterr().err
+    report = LoadReport()
+    sequences = load_got10k(root, "val", report=report)
+    assert report.notes == ["frames marked absent but with cover > 0, left out here while ExperimentGOT10k counts "
+                            "them: GOT-10k_Val_000002 (1)"]
     assert np.isnan(sequences[1].boxes[2]).all()

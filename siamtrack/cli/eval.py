@@ -12,7 +12,13 @@ Examples::
     siamtrack-eval bundle=[exported/a,exported/b] name=[a,b] protocols=[ope]
     siamtrack-eval bundle=null benchmark=otb root=/data/OTB100 attributes=/data/otb_attrs.txt
     siamtrack-eval bundle=exported/demo benchmark=got10k root=/data/GOT-10k split=val
+    siamtrack-eval bundle=exported/demo benchmark=lasot root=/data/LaSOTBenchmark        (split=test)
+    siamtrack-eval bundle=exported/demo benchmark=vot root=/data/vot2018 protocols=[ope,vot]
     siamtrack-eval bundle=exported/demo benchmark=photos baselines=[ncc,mil]   (photo_split=eval: 24 clips)
+
+``benchmark`` is any sequence reader of :data:`siamtrack.data.registry.READERS`
+(``synthetic``, ``photos``, ``otb``, ``vot``, ``got10k``, ``vid``, ``lasot`` and
+whatever is registered): the datasets training reads are the benchmarks here.
     siamtrack-eval -m bundle=exported/demo baselines=[] tracker.window_influence=0.1,0.3 \\
         tracker.scale_lr=0.4,0.6 sweep.metric=eao
 
@@ -22,7 +28,8 @@ With ``-m`` (Hydra multirun) each job writes its results into its own
 ``sweep_summary.json`` / ``.csv`` and prints the best setting.
 
 The runtime (onnxruntime) and the synthetic generator are imported only when
-needed, so baseline-only OTB runs need neither; torch is never imported.
+needed, so baseline-only OTB runs need neither; torch is never imported (the
+dataset registry and its readers are numpy + cv2).
 """
 
 from __future__ import annotations
@@ -32,9 +39,12 @@ import sys
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
 from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from siamtrack.cli._hydra import run_hydra
+from siamtrack.data.readers import LoadReport, apply_attributes, load_attributes
+from siamtrack.data.registry import Reader, sequence_reader
 from siamtrack.data.sequence import Sequence
 from siamtrack.eval.baselines import BASELINES, TemplateMatchingTracker, available_opencv_trackers, make_baseline
 from siamtrack.eval.detection import DetectionSettings
@@ -45,49 +55,53 @@ from siamtrack.eval.vot import VotSettings
 _PROTOCOLS = ("ope", "vot", "got10k")
 
 
-def _num_sequences(cfg: DictConfig, default: int) -> int:
-    """``cfg.num_sequences``, or the benchmark's own default when it is null."""
-    return default if cfg.get("num_sequences") is None else int(cfg.num_sequences)
+def _from_first_box(sequences: list[Sequence], report: LoadReport) -> list[Sequence]:
+    """Each sequence from its first frame with a box (the tracker is initialised there); empty ones dropped."""
+    out, late, empty = [], 0, []
+    for seq in sequences:
+        boxed = np.flatnonzero(np.isfinite(seq.boxes).all(1))
+        if not len(boxed):
+            empty.append(seq.name)
+        elif boxed[0] > 0:
+            late += 1
+            out.append(seq.starting_at(int(boxed[0])))
+        else:
+            out.append(seq)
+    if late:
+        report.notes.append(f"{late} sequence(s) whose target appears after frame 0 start at its first box")
+    if empty:
+        report.notes.append(f"{len(empty)} sequence(s) without a box left out: {', '.join(empty[:5])}"
+                            + (" ..." if len(empty) > 5 else ""))
+    return out
 
 
-def load_benchmark(cfg: DictConfig) -> list[Sequence]:
-    """The sequences named by ``cfg.benchmark`` (``synthetic``, ``photos``, ``otb`` or ``got10k``), with their tags."""
-    if cfg.benchmark == "synthetic":
-        from siamtrack.data.sequences import synthetic_benchmark
+def load_benchmark(cfg: DictConfig) -> tuple[Reader, list[Sequence], dict | None]:
+    """Read benchmark ``cfg.benchmark``: a sequence reader of :data:`siamtrack.data.registry.READERS`.
 
-        sequences = synthetic_benchmark(seed=int(cfg.seed), num_sequences=_num_sequences(cfg, 20),
-                                        length=int(cfg.length))
-    elif cfg.benchmark == "photos":
-        from siamtrack.data.photos import describe_splits
-        from siamtrack.data.sequences import photo_benchmark
+    ``root`` and ``split`` (null: the reader's evaluation split) go to the
+    reader, and so do the config keys named in its ``options`` that are not
+    null (``seed``, ``num_sequences``, ``length``, ``photo_split``). A track
+    that starts later than its video (VID) is evaluated from its first box.
+    Prints what was read; ``attributes`` (a tags file) then re-tags the sequences.
 
-        split, root = str(cfg.get("photo_split") or "eval"), cfg.get("root")
-        sequences = photo_benchmark(split=split, seed=int(cfg.seed), num_sequences=_num_sequences(cfg, 24),
-                                    length=int(cfg.length), root=root)
-        used = sorted({n for s in sequences for n in s.meta.get("photos", ())})
-        print(f"photo benchmark: {len(sequences)} clips cut from {f'folder {root}' if root else f'split {split}'}; "
-              f"photos used: {', '.join(used)}\npackaged photo splits:\n{describe_splits()}")
-    elif cfg.benchmark == "otb":
-        if not cfg.root:
-            raise ValueError("benchmark=otb needs root=<folder of OTB sequences>")
-        from siamtrack.eval.otb import load_otb
+    Returns:
+        The reader, its sequences, and what its ``describe`` records for ``results.json`` (or ``None``).
 
-        sequences = load_otb(cfg.root)
-    elif cfg.benchmark == "got10k":
-        if not cfg.root:
-            raise ValueError("benchmark=got10k needs root=<GOT-10k folder holding val/ (or the split folder)>")
-        from siamtrack.eval.got10k_interop import load_got10k_benchmark
-
-        sequences = load_got10k_benchmark(cfg.root, split=str(cfg.get("split") or "val"))
-    else:
-        raise ValueError(f"unknown benchmark {cfg.benchmark!r}; choose synthetic, photos, otb or got10k")
+    Raises:
+        ValueError: on an unknown benchmark, a still-image source, or a missing root.
+    """
+    reader = sequence_reader(str(cfg.benchmark))
+    options = {k: cfg[k] for k in reader.options if cfg.get(k) is not None}
+    root, report = cfg.get("root"), LoadReport()
+    sequences = _from_first_box(reader(root, split=cfg.get("split") or reader.eval_split, report=report, **options),
+                                report)
+    print(f"benchmark {reader.name}: {report.sequences} sequences, {report.frames} frames"
+          + "".join(f"\n  note: {n}" for n in report.notes), flush=True)
     if cfg.get("attributes"):
-        from siamtrack.eval.otb import apply_attributes, load_attributes
-
         unknown = apply_attributes(sequences, load_attributes(cfg.attributes))
         if unknown:
             print(f"warning: {cfg.attributes} names sequences not in the benchmark: {unknown}", file=sys.stderr)
-    return sequences
+    return reader, sequences, reader.describe(sequences, root, **options) if reader.describe else None
 
 
 def _as_list(value) -> list:
@@ -161,11 +175,6 @@ def build_trackers_with_info(cfg: DictConfig) -> tuple[dict[str, Callable[[], Tr
     return trackers, info
 
 
-def build_trackers(cfg: DictConfig) -> dict[str, Callable[[], Tracker]]:
-    """Tracker name → factory of fresh trackers: the bundles (if any), then the baselines."""
-    return build_trackers_with_info(cfg)[0]
-
-
 def vot_settings(cfg: DictConfig) -> VotSettings | None:
     """The VOT protocol settings, or ``None`` if ``vot`` is not among ``cfg.protocols`` (names checked here)."""
     protocols = [str(p) for p in _as_list(cfg.protocols)]
@@ -195,9 +204,9 @@ def _eval(cfg: DictConfig) -> None:
     det = cfg.detection
     detection = DetectionSettings(iou_threshold=float(det.iou_threshold),
                                   score_threshold=None if det.score_threshold is None else float(det.score_threshold))
-    sequences = load_benchmark(cfg)
+    reader, sequences, record = load_benchmark(cfg)
     # The GOT-10k protocol re-scores the one-pass boxes: on by itself for benchmark=got10k, else on request.
-    got10k = cfg.benchmark == "got10k" or "got10k" in [str(p) for p in _as_list(cfg.protocols)]
+    got10k = "got10k" in (*reader.protocols, *[str(p) for p in _as_list(cfg.protocols)])
     results = evaluate_trackers(trackers, sequences, progress=bool(cfg.progress), vot=vot, detection=detection,
                                 info=info, got10k=got10k)
     print_table(results)
@@ -205,11 +214,8 @@ def _eval(cfg: DictConfig) -> None:
     plots = save_plots(results, out)
     csvs = save_csv(results, out)
     extra = {"config": OmegaConf.to_container(cfg, resolve=True), "overrides": _task_overrides()}
-    if cfg.benchmark == "photos":  # which photos the clips were cut from, with file digests
-        from siamtrack.data.photos import benchmark_record
-
-        root = cfg.get("root")
-        extra["photos"] = benchmark_record(sequences, None if root else str(cfg.get("photo_split") or "eval"), root)
+    if record is not None:  # what the data was made from (photos: the photos' digests)
+        extra[reader.name] = record
     path = save_json(results, out / "results.json", extra=extra)
     print(f"wrote {path.name}, {', '.join(p.name for p in csvs + plots)} to {out}")
 

@@ -96,3 +96,9 @@ class Sequence:
             return read_frame(self.frame_paths[index])
         except (FileNotFoundError, FrameReadError) as err:  # same type, message prefixed with the sequence
             raise type(err)(f"sequence {self.name!r}: {err}") from None
+
+    def starting_at(self, start: int) -> "Sequence":
+        """The same clip from frame ``start`` on (name, tags and ``meta`` kept; frames not copied)."""
+        return Sequence(name=self.name, boxes=self.boxes[start:], attributes=self.attributes,
+                        frames=None if self.frames is None else self.frames[start:],
+                        frame_paths=None if self.frame_paths is None else self.frame_paths[start:], meta=self.meta)

@@ -1,10 +1,11 @@
-"""Evaluation of trackers and exported bundles: metrics, protocols, runner, readers, reports, sweeps.
+"""Evaluation of trackers and exported bundles: metrics, protocols, runner, reports, sweeps.
 
 Nothing here imports torch: trackers are judged only through their
 ``init`` / ``update`` protocol (ONNX bundles via :mod:`siamtrack.runtime`,
 imported lazily by :mod:`siamtrack.eval.bundles`). The GOT-10k toolkit
 wrapper lives in :mod:`siamtrack.eval.got10k_interop` and imports the optional
-``got10k`` package only when used.
+``got10k`` package only when used. Benchmarks are read by the dataset readers
+of :mod:`siamtrack.data.registry` (numpy + cv2), the same ones training uses.
 """
 
 from siamtrack.eval.baselines import (BASELINES, OpenCVTracker, StaticTracker, TemplateMatchingTracker,
@@ -13,7 +14,6 @@ from siamtrack.eval.detection import DetectionMetrics, DetectionSettings, detect
 from siamtrack.eval.metrics import (AggregateMetrics, SequenceMetrics, aggregate, aggregate_by_attribute,
                                     center_error, evaluate_sequence, iou_xywh, normalized_center_error,
                                     precision_curve, success_auc, success_curve, target_present)
-from siamtrack.eval.otb import load_attributes, load_otb
 from siamtrack.eval.report import format_table, print_table, save_csv, save_json, save_plots
 from siamtrack.eval.runner import (BenchmarkResult, RunResult, Tracker, evaluate_trackers, run_benchmark,
                                    run_sequence)
@@ -26,7 +26,7 @@ __all__ = [
     "VotBenchmark", "VotRun", "VotSettings", "aggregate", "aggregate_by_attribute", "aggregate_vot",
     "available_baselines", "available_opencv_trackers", "center_error", "detection_metrics", "evaluate_sequence",
     "evaluate_trackers", "expected_average_overlap", "expected_overlap_curve", "format_table", "iou_xywh",
-    "load_attributes", "load_otb", "make_baseline", "normalized_center_error", "precision_curve", "print_table",
+    "make_baseline", "normalized_center_error", "precision_curve", "print_table",
     "run_benchmark", "run_sequence", "run_vot_sequence", "save_csv", "save_json", "save_plots", "score_vot",
     "success_auc", "success_curve", "target_present",
 ]

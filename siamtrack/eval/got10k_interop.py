@@ -37,19 +37,17 @@ from __future__ import annotations
 import contextlib
 import functools
 import re
-import sys
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator, Literal, Mapping
 
 import numpy as np
 
-from siamtrack.data.readers import load_got10k, read_label_file
 from siamtrack.data.sequence import Sequence
 from siamtrack.eval.metrics import (AggregateMetrics, Got10kMetrics, Got10kSequenceMetrics, SequenceMetrics, aggregate,
                                     aggregate_got10k, evaluate_got10k_sequence, evaluate_sequence)
 
 __all__ = ["pil_to_bgr", "got10k_tracker", "got10k_tracker_from_bundle", "offline_otb_experiment",
-           "load_got10k_benchmark", "read_toolkit_runs", "read_toolkit_results", "read_toolkit_times",
+           "read_toolkit_runs", "read_toolkit_results", "read_toolkit_times",
            "score_toolkit_results", "toolkit_numpy2_shim"]
 
 
@@ -165,38 +163,6 @@ def offline_otb_experiment(root_dir: str | Path, version: int | str = 2015, resu
     experiment.nbins_iou = 21
     experiment.nbins_ce = 51
     return experiment
-
-
-def load_got10k_benchmark(root: str | Path, split: str = "val") -> list[Sequence]:
-    """A GOT-10k split as the GOT-10k protocol counts it (``siamtrack-eval benchmark=got10k``).
-
-    :func:`siamtrack.data.readers.load_got10k` with ``min_cover=1``: the ground
-    truth of frames with ``cover.label`` 0 is blanked, which is the frames
-    ``ExperimentGOT10k`` leaves out. The reader also blanks frames with
-    ``absence.label`` 1; the toolkit would count such a frame if its cover were
-    above 0, so a warning (stderr) names the sequences where that happens.
-
-    Args:
-        root: Folder holding ``<split>/`` (or the split folder itself).
-        split: ``val`` (or ``train``; ``test`` has no ground truth past frame 0).
-
-    Returns:
-        The sequences, in ``list.txt`` order.
-    """
-    sequences = load_got10k(root, split, min_cover=1)
-    odd = []
-    for seq in sequences:
-        folder = Path(seq.frame_paths[0]).parent
-        absence, cover = folder / "absence.label", folder / "cover.label"
-        if absence.is_file() and cover.is_file():
-            n = int(np.count_nonzero((read_label_file(absence, len(seq), 0, 1) == 1)
-                                     & (read_label_file(cover, len(seq), 0, 8) > 0)))
-            if n:
-                odd.append(f"{seq.name} ({n})")
-    if odd:
-        print(f"warning: frames marked absent but with cover > 0, left out here while ExperimentGOT10k counts "
-              f"them: {', '.join(odd)}", file=sys.stderr)
-    return sequences
 
 
 def _repetition_files(folder: Path, name: str) -> list[Path]:

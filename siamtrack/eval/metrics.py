@@ -60,9 +60,8 @@ GOT-10k protocol (``got10k.experiments.ExperimentGOT10k.report`` and
   ``> 0``. :func:`siamtrack.data.readers.load_got10k` with ``min_cover=1`` (what
   ``siamtrack-eval benchmark=got10k`` uses) blanks the ground truth of exactly
   those with cover 0 -- and of frames with ``absence.label = 1``, which the
-  toolkit would count if their cover were > 0
-  (:func:`siamtrack.eval.got10k_interop.load_got10k_benchmark` warns when a
-  folder has any); frames without a target are left out here.
+  toolkit would count if their cover were > 0 (a note in the reader's report
+  names the sequences that have any); frames without a target are left out here.
 * **Frames are pooled over sequences**: AO is the mean IoU over every counted
   frame of every sequence (a long sequence weighs more), SR@t the fraction of
   them with IoU **strictly greater** than ``t`` (``np.mean(ious > 0.5)``);
