@@ -5,7 +5,10 @@
 # SiamRPN++ train on COCO/DET): the search crop shifted by up to +-shift crop px, stretched by +-stretch, its
 # width stretched by up to 1+aspect_jitter, the pair mirrored with flip_prob, appearance effects per crop.
 # Crowd and zero-size boxes are left out by the reader; too small / too large / extreme-aspect boxes by the
-# thresholds below (counts printed at start-up). Validation: held-out synthetic pairs.
+# thresholds below (counts printed at start-up). Validation: held-out synthetic pairs (_base/val_synthetic.yaml).
+defaults:
+  - _base/val_synthetic@val
+  - _self_
 seed: 0
 val_seed: 1000003
 root: null            # required: data.root=<image folder>; file_name in the JSON is relative to it
@@ -37,12 +40,3 @@ train:
   noise: {prob: 0.1, strength: 4.0}
   grayscale_prob: 0.05
   negative_prob: 0.0  # > 0: search crop from another image (box outside the crop, negative=1)
-val:
-  _target_: siamtrack.data.synthetic.SyntheticPairs
-  seed: ${data.val_seed}
-  length: 128
-  exemplar_size: ${data.exemplar_size}
-  search_size: ${data.search_size}
-  context: ${data.context}
-  shift: 32.0
-  negative_prob: 0.0

@@ -2,6 +2,11 @@
 # is left out with a printed line, so one file serves any subset of datasets:
 #   siamtrack-train data=mix data.got10k_root=/data/GOT-10k data.vid_root=/data/ILSVRC2015
 #   siamtrack-train data=mix data.got10k_root=/data/GOT-10k data.train.sources.synthetic.weight=0.5
+# Sources keep the pair defaults of their class (siamtrack.data.pairs.RealPairConfig: those of data=got10k);
+# the order of the sources below is the order items draw them in. Validation: _base/val_synthetic.yaml.
+defaults:
+  - _base/val_synthetic@val
+  - _self_
 seed: 0
 val_seed: 1000003
 exemplar_size: 127
@@ -33,7 +38,7 @@ train:
         context: ${data.context}
     got10k:
       weight: 1.0
-      dataset:
+      dataset: &tracking_source  # vid, otb, vot and lasot repeat this node (<<:) with their own layout and root
         _target_: siamtrack.data.pairs.TrackingPairs
         layout: got10k
         root: ${data.got10k_root}
@@ -45,48 +50,28 @@ train:
     vid:
       weight: 1.0
       dataset:
-        _target_: siamtrack.data.pairs.TrackingPairs
+        <<: *tracking_source
         layout: vid
         root: ${data.vid_root}
-        seed: ${data.seed}
-        exemplar_size: ${data.exemplar_size}
-        search_size: ${data.search_size}
-        context: ${data.context}
-        frame_range: ${data.frame_range}
     otb:
       weight: 1.0
       dataset:
-        _target_: siamtrack.data.pairs.TrackingPairs
+        <<: *tracking_source
         layout: otb
         root: ${data.otb_root}
-        seed: ${data.seed}
-        exemplar_size: ${data.exemplar_size}
-        search_size: ${data.search_size}
-        context: ${data.context}
-        frame_range: ${data.frame_range}
     vot:
       weight: 1.0
       dataset:
-        _target_: siamtrack.data.pairs.TrackingPairs
+        <<: *tracking_source
         layout: vot
         root: ${data.vot_root}
-        seed: ${data.seed}
-        exemplar_size: ${data.exemplar_size}
-        search_size: ${data.search_size}
-        context: ${data.context}
-        frame_range: ${data.frame_range}
     lasot:
       weight: 1.0
       dataset:
-        _target_: siamtrack.data.pairs.TrackingPairs
+        <<: *tracking_source
         layout: lasot
         root: ${data.lasot_root}
         split: train
-        seed: ${data.seed}
-        exemplar_size: ${data.exemplar_size}
-        search_size: ${data.search_size}
-        context: ${data.context}
-        frame_range: ${data.frame_range}
     coco:
       weight: 1.0
       dataset:
@@ -106,12 +91,3 @@ train:
         exemplar_size: ${data.exemplar_size}
         search_size: ${data.search_size}
         context: ${data.context}
-val:
-  _target_: siamtrack.data.synthetic.SyntheticPairs
-  seed: ${data.val_seed}
-  length: 128
-  exemplar_size: ${data.exemplar_size}
-  search_size: ${data.search_size}
-  context: ${data.context}
-  shift: 32.0
-  negative_prob: 0.0
