@@ -3,7 +3,7 @@
 # photo (or a procedural scene); the synthetic generator's program moves, scales, turns, tilts and deforms it
 # between the two frames, adds look-alikes, occluders (pieces of other photos) and negatives, and the crops get
 # the shared image effects. The box is the pasted object's exact box. No annotation needed.
-#   siamtrack-train data=images data.root=/data/photos         (any suffix of siamtrack.image_files, searched recursively)
+#   siamtrack-train data=images data.root=/data/photos         (siamtrack.image_files suffixes, searched recursively)
 #   siamtrack-train data=images data.root=skimage:train data.val_root=skimage:val   (scikit-image's photos)
 # Unreadable files are skipped and named at start-up. Every PairConfig option of data=synthetic applies here too
 # (data.train.<option>=...), with the same meaning and defaults; the photo options are listed below.

@@ -107,8 +107,8 @@ class Reader:
             raise TypeError(f"dataset {self.name!r} takes no option(s) {unknown}; its options: {list(self.options)}")
         if self.root == "required" and not root:
             evaluate = ", root=<folder> to evaluate on it" if self.kind == "sequences" else ""
-            raise ValueError(f"dataset {self.name!r} needs a root folder (data.root=<folder> to train on it{evaluate}): "
-                             f"{self.root_help}")
+            raise ValueError(f"dataset {self.name!r} needs a root folder (data.root=<folder> to train on it"
+                             f"{evaluate}): {self.root_help}")
         kwargs: dict[str, Any] = dict(options, report=report if report is not None else LoadReport())
         if self.root != "none":
             kwargs["root"] = root

@@ -2,8 +2,9 @@
 
 One module per layout, each registering its reader by name in
 :data:`siamtrack.data.registry.READERS` (training and evaluation both look
-readers up there; a new layout is a new module here). Every reader returns :class:`~siamtrack.data.sequence.Sequence` objects (one
-per target *track*) whose frames stay on disk; a row of NaN in ``boxes`` marks
+readers up there; a new layout is a new module here). Every reader returns
+:class:`~siamtrack.data.sequence.Sequence` objects (one per target *track*)
+whose frames stay on disk; a row of NaN in ``boxes`` marks
 a frame where the target is absent, unannotated or has a zero-size box.
 
 Layouts:

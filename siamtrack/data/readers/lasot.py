@@ -85,7 +85,8 @@ def load_lasot(root: str | Path, split: str = "train", report: LoadReport | None
     if not root.is_dir():
         raise FileNotFoundError(f"dataset root not found: {root}")
     found: dict[str, Path] = {}
-    for gt in sorted(root.glob("*/*/groundtruth.txt"), key=lambda p: (p.parent.parent.name, natural_key(p.parent.name))):
+    ground_truths = root.glob("*/*/groundtruth.txt")
+    for gt in sorted(ground_truths, key=lambda p: (p.parent.parent.name, natural_key(p.parent.name))):
         name = gt.parent.name
         if name in found:
             raise FileNotFoundError(f"{root}: sequence name {name!r} appears twice ({found[name]} and {gt.parent}); "
