@@ -24,9 +24,6 @@ __all__ = [
     "context_sizes",
     "crop_square",
     "image_to_crop",
-    "crop_to_image",
-    "xywh_to_xyxy",
-    "xyxy_to_xywh",
     "iou_xywh",
 ]
 
@@ -140,29 +137,6 @@ def image_to_crop(box: np.ndarray, center: tuple[float, float], side: float, out
     res[..., 1] = (box[..., 1] - center[1]) * k + out_size / 2.0
     res[..., 2:] = box[..., 2:] * k
     return res
-
-
-def crop_to_image(box: np.ndarray, center: tuple[float, float], side: float, out_size: int) -> np.ndarray:
-    """Inverse of :func:`image_to_crop`."""
-    box = np.asarray(box, dtype=np.float64)
-    k = side / out_size
-    res = np.empty_like(box)
-    res[..., 0] = (box[..., 0] - out_size / 2.0) * k + center[0]
-    res[..., 1] = (box[..., 1] - out_size / 2.0) * k + center[1]
-    res[..., 2:] = box[..., 2:] * k
-    return res
-
-
-def xywh_to_xyxy(box: np.ndarray) -> np.ndarray:
-    """``[..., 4]`` ``(x, y, w, h)`` → ``(x1, y1, x2, y2)``."""
-    box = np.asarray(box, dtype=np.float64)
-    return np.concatenate([box[..., :2], box[..., :2] + box[..., 2:]], axis=-1)
-
-
-def xyxy_to_xywh(box: np.ndarray) -> np.ndarray:
-    """``[..., 4]`` ``(x1, y1, x2, y2)`` → ``(x, y, w, h)``."""
-    box = np.asarray(box, dtype=np.float64)
-    return np.concatenate([box[..., :2], box[..., 2:] - box[..., :2]], axis=-1)
 
 
 def iou_xywh(a: np.ndarray, b: np.ndarray) -> np.ndarray:

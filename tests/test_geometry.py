@@ -39,12 +39,6 @@ def test_a_known_box_lands_where_image_to_crop_says():
     assert ys.min() == pytest.approx(mapped[1], abs=0.6) and ys.max() + 1 == pytest.approx(mapped[1] + mapped[3], abs=0.6)
 
 
-def test_crop_maps_round_trip():
-    box = np.array([[10.5, -3.0, 20.0, 7.5], [100, 50, 3, 4]])
-    there = geometry.image_to_crop(box, (33.3, 12.0), 77.0, 255)
-    assert np.allclose(geometry.crop_to_image(there, (33.3, 12.0), 77.0, 255), box)
-
-
 @pytest.mark.parametrize("box, msg", [((0, 0, 0, 5), "positive"), ((0, 0, 5, -1), "positive"),
                                       ((0, np.nan, 5, 5), "finite"), ((1, 2, 3), "4 numbers")])
 def test_validate_box_rejects_bad_boxes(box, msg):

@@ -21,7 +21,7 @@ def write_final_metrics(run_dir: str | Path, overrides: list[str], result: dict[
     return path
 
 
-def summarise_sweep(sweep_dir: str | Path, sort_key: str = "peak_error_px") -> list[dict[str, Any]]:
+def summarize_train_sweep(sweep_dir: str | Path, sort_key: str = "peak_error_px") -> list[dict[str, Any]]:
     """Collect every job's ``final_metrics.json`` under ``sweep_dir`` into ``summary.csv``.
 
     Returns:
@@ -46,7 +46,7 @@ class SweepSummary(Callback):
     """Hydra callback: after a multirun, print and save the final metrics of every job."""
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
-        rows = summarise_sweep(config.hydra.sweep.dir)
+        rows = summarize_train_sweep(config.hydra.sweep.dir)
         if not rows:
             return
         print(f"\nsweep summary ({len(rows)} runs, best first; {Path(config.hydra.sweep.dir) / 'summary.csv'}):")

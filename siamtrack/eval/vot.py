@@ -90,7 +90,6 @@ from siamtrack.geometry import iou_xywh
 
 __all__ = [
     "SKIPPED", "INITIALISED", "FAILED", "TRACKED",
-    "VOT2016_EAO_RANGE", "VOT2017_EAO_RANGE",
     "VotSettings", "VotRun", "VotSequenceMetrics", "VotAggregate",
     "overlap_pixel_inclusive", "overlap_pysot", "region_overlap", "run_vot_sequence", "vot_sequence_metrics",
     "fragments", "expected_overlap_curve", "expected_average_overlap", "auto_eao_range",
@@ -99,9 +98,6 @@ __all__ = [
 
 #: Per-frame states of a supervised run. 0–2 are the codes of VOT trajectory files.
 SKIPPED, INITIALISED, FAILED, TRACKED = 0, 1, 2, 3
-
-VOT2016_EAO_RANGE = (108, 371)
-VOT2017_EAO_RANGE = (100, 356)
 
 #: Region-overlap conventions (module docstring).
 OVERLAP_MODES = ("continuous", "pixel_inclusive", "pysot")
