@@ -15,12 +15,12 @@ Examples::
     siamtrack-eval bundle=exported/demo benchmark=lasot root=/data/LaSOTBenchmark        (split=test)
     siamtrack-eval bundle=exported/demo benchmark=vot root=/data/vot2018 protocols=[ope,vot]
     siamtrack-eval bundle=exported/demo benchmark=photos baselines=[ncc,mil]   (photo_split=eval: 24 clips)
+    siamtrack-eval -m bundle=exported/demo baselines=[] tracker.window_influence=0.1,0.3 \\
+        tracker.scale_lr=0.4,0.6 sweep.metric=eao
 
 ``benchmark`` is any sequence reader of :data:`siamtrack.data.registry.READERS`
 (``synthetic``, ``photos``, ``otb``, ``vot``, ``got10k``, ``vid``, ``lasot`` and
 whatever is registered): the datasets training reads are the benchmarks here.
-    siamtrack-eval -m bundle=exported/demo baselines=[] tracker.window_influence=0.1,0.3 \\
-        tracker.scale_lr=0.4,0.6 sweep.metric=eao
 
 With ``-m`` (Hydra multirun) each job writes its results into its own
 ``<sweep dir>/<job>/`` and, after the last job,
@@ -44,7 +44,7 @@ from omegaconf import DictConfig, ListConfig, OmegaConf
 
 from siamtrack.cli._hydra import run_hydra
 from siamtrack.data.readers import LoadReport, apply_attributes, load_attributes
-from siamtrack.data.registry import Reader, sequence_reader
+from siamtrack.data.registry import Reader, reader_of
 from siamtrack.data.sequence import Sequence
 from siamtrack.eval.baselines import BASELINES, TemplateMatchingTracker, available_opencv_trackers, make_baseline
 from siamtrack.eval.detection import DetectionSettings
@@ -90,7 +90,7 @@ def load_benchmark(cfg: DictConfig) -> tuple[Reader, list[Sequence], dict | None
     Raises:
         ValueError: on an unknown benchmark, a still-image source, or a missing root.
     """
-    reader = sequence_reader(str(cfg.benchmark))
+    reader = reader_of(str(cfg.benchmark), "sequences")
     options = {k: cfg[k] for k in reader.options if cfg.get(k) is not None}
     root, report = cfg.get("root"), LoadReport()
     sequences = _from_first_box(reader(root, split=cfg.get("split") or reader.eval_split, report=report, **options),

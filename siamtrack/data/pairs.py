@@ -24,7 +24,7 @@ from torch.utils.data import Dataset
 
 from siamtrack.data.augment import Effect, check_search_scale_from, crop_pair, log_uniform, normalise_options
 from siamtrack.data.readers import AnnotatedImages, LoadReport
-from siamtrack.data.registry import READERS, sequence_reader
+from siamtrack.data.registry import READERS, reader_of
 from siamtrack.data.sequence import Sequence
 from siamtrack.data.synthetic import PairConfig, pair_to_item
 
@@ -225,7 +225,7 @@ class TrackingPairs(Dataset):
         cfg = self.config
         report = LoadReport()
         if sequences is None:
-            reader = sequence_reader(layout)
+            reader = reader_of(layout, "sequences")
             sequences = reader(root, split=split, report=report, **{k: getattr(cfg, k) for k in reader.options
                                                                    if hasattr(cfg, k)})
         else:
@@ -338,10 +338,7 @@ class StillPairs(Dataset):
         cfg = self.config
         report = LoadReport()
         if images is None:
-            reader = READERS[source]
-            if reader.kind != "images":
-                raise ValueError(f"StillPairs(source={source!r}): {source} reads sequences, not still images; "
-                                 f"train on it with TrackingPairs (data={source})")
+            reader = reader_of(source, "images")
             images = reader(root, report=report, **({"annotations": annotations} if annotations else {}))
         else:
             report.sequences, report.frames = len(images), len(images.image_paths)

@@ -38,7 +38,7 @@ from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-__all__ = ["READERS", "Reader", "UnknownDatasetError", "register_reader", "sequence_reader"]
+__all__ = ["READERS", "Reader", "UnknownDatasetError", "register_reader", "reader_of"]
 
 READERS_PACKAGE = "siamtrack.data.readers"
 
@@ -179,14 +179,17 @@ def register_reader(name: str, **spec: Any) -> Callable[[Callable], Callable]:
     return decorate
 
 
-def sequence_reader(name: str) -> Reader:
-    """``READERS[name]``, checked to return sequences (tracks), not still images.
+def reader_of(name: str, kind: Literal["sequences", "images"]) -> Reader:
+    """``READERS[name]``, checked to be of ``kind``: tracks for TrackingPairs and evaluation, boxes for StillPairs.
 
     Raises:
-        ValueError: for an unknown name, or a still-image source (naming what to use instead).
+        ValueError: for an unknown name, or a reader of the other kind (saying what it is for).
     """
     reader = READERS[name]
-    if reader.kind != "sequences":
-        raise ValueError(f"dataset {name!r} holds still images, not sequences: it trains through StillPairs "
-                         f"(data={name}) and cannot be tracked or evaluated on")
+    if reader.kind != kind:
+        if reader.kind == "images":
+            raise ValueError(f"dataset {name!r} holds still images, not sequences: it trains through StillPairs "
+                             f"(data={name}) and cannot be tracked or evaluated on")
+        raise ValueError(f"dataset {name!r} holds sequences, not still images: it trains through TrackingPairs "
+                         f"(layout={name}, data={name})")
     return reader
