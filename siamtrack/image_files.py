@@ -26,7 +26,7 @@ def is_image_file(path: str | Path) -> bool:
     return Path(path).suffix.lower() in IMAGE_SUFFIXES
 
 
-def natural_key(text: str) -> list[tuple]:
+def natural_key(text: str) -> tuple[tuple, str]:
     """Sort key that orders digit runs by value and letters case-insensitively.
 
     ``img2`` sorts before ``img10`` (datasets do not always zero-pad) and
@@ -38,9 +38,11 @@ def natural_key(text: str) -> list[tuple]:
         text: A file name, or a relative path (its separators sort as text).
 
     Returns:
-        A list of ``(0, value, digits)`` and ``(1, lower-case text, text)`` tuples.
+        ``(parts, text)``: ``parts`` alternate lower-case text and the values of the digit runs
+        (``re.split`` puts text at even and digits at odd positions, so any two keys compare).
     """
-    return [(0, int(part), part) if part.isdigit() else (1, part.lower(), part) for part in _DIGITS.split(text)]
+    parts = tuple(int(part) if i % 2 else part.lower() for i, part in enumerate(_DIGITS.split(text)))
+    return parts, text
 
 
 def list_image_files(folder: str | Path) -> list[Path]:

@@ -18,6 +18,7 @@ from siamtrack.data.pairs import MixedPairs, StillPairs, TrackingPairs
 from siamtrack.data.readers import AnnotationError, FrameReadError, LoadReport, load_coco, load_lasot, read_frame
 from siamtrack.data.sequence import Sequence
 from siamtrack.data.synthetic import worker_init
+from siamtrack.image_files import is_image_file
 from tiny_datasets import (SIDE, coco_dict, expected_lasot, lasot_box, write_coco, write_got10k, write_lasot, write_otb,
                            write_vid, write_vot)
 
@@ -292,7 +293,7 @@ def test_read_frame_refuses_truncated_and_undecodable_files_and_keeps_good_ones(
 
 def _truncate_all(root: Path) -> None:
     for path in root.rglob("*"):
-        if path.suffix.lower() in (".jpg", ".jpeg", ".png"):
+        if is_image_file(path):
             data = path.read_bytes()
             path.write_bytes(data[: len(data) // 2])
 
