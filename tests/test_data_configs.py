@@ -22,11 +22,12 @@ NODES = Path(__file__).with_name("data_config_nodes.json")
 
 ROOTS = ["data.root=/data/set"]
 #: case name -> overrides of configs/train.yaml
-CASES: dict[str, list[str]] = {
-    **{name: [f"data={name}"] for name in ("coco", "got10k", "otb", "vot", "vid", "lasot", "mix")},
+CASES: dict[str, list[str]] = {  # one per config (roots set: they flow into the train and val nodes)
     "got10k_keys": ["data=got10k", *ROOTS, "data.frame_range=50", "data.min_size=4", "data.seed=3",
                     "data.exemplar_size=111"],
     "got10k_tiny": ["data=got10k", *ROOTS, "experiment=tiny"],
+    "otb": ["data=otb"],
+    "vot": ["data=vot", *ROOTS],
     "vid_root": ["data=vid", *ROOTS],
     "lasot_test": ["data=lasot", *ROOTS, "data.split=test", "data.max_aspect=4"],
     "coco_root": ["data=coco", *ROOTS, "data.annotations=/data/instances.json"],

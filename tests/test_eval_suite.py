@@ -254,29 +254,30 @@ def test_load_attributes_formats(tmp_path):
     assert seqs[0].attributes == ("occlusion",) and seqs[1].attributes == ("x",)
 
 
-@pytest.mark.parametrize("benchmark, write, split, names", [
-    ("got10k", lambda root: write_got10k(root, "val", n=2, length=8), None,
-     ["GOT-10k_Val_000001", "GOT-10k_Val_000002"]),
-    ("lasot", write_lasot, None, ["cat-2"]),                  # split=null: LaSOT's evaluation split, test
-    ("lasot", write_lasot, "train", ["dog-1", "cat-1"]),
-    ("vot", write_vot, None, ["ball", "car"]),
-    ("vid", lambda root: write_vid(root, split="val"), None,
+@pytest.mark.parametrize("benchmark, write, names", [  # split=null: the reader's evaluation split
+    ("got10k", lambda root: write_got10k(root, "val", n=2, length=8), ["GOT-10k_Val_000001", "GOT-10k_Val_000002"]),
+    ("lasot", write_lasot, ["cat-2"]),  # LaSOT's evaluation split: test (testing_set.txt)
+    ("vot", write_vot, ["ball", "car"]),
+    ("vid", lambda root: write_vid(root, split="val"),
      ["ILSVRC2015_VID_val_0000/ILSVRC2015_val_00000000/0", "ILSVRC2015_VID_val_0000/ILSVRC2015_val_00000000/3"]),
 ])
-def test_eval_cli_reads_every_training_layout(benchmark, write, split, names, tmp_path, toy_bundle, capsys):
-    # siamtrack-eval's own config and entry function, composed in-process (a subprocess adds seconds).
+def test_eval_cli_reads_every_training_layout(benchmark, write, names, tmp_path, toy_bundle, capsys, monkeypatch):
+    # siamtrack-eval's own config and entry function, composed in-process (a subprocess adds seconds); the
+    # plots (seconds of matplotlib, checked by the tests above) are left out.
     from hydra import compose, initialize_config_dir
 
+    import siamtrack.cli.eval as cli
     from siamtrack.cli._hydra import CONFIG_DIR
-    from siamtrack.cli.eval import _eval
+
+    monkeypatch.setattr(cli, "save_plots", lambda results, out: [])
 
     root, out = tmp_path / benchmark, tmp_path / "out"
     write(root)
     overrides = [f"bundle={toy_bundle}", "name=toy", "baselines=[static]", f"benchmark={benchmark}", f"root={root}",
                  "vot.eao_range=[2,8]", f"output={out}", "progress=false", "threads=1"]
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
-        cfg = compose("eval", overrides=overrides + ([f"split={split}"] if split else []))
-    _eval(cfg)
+        cfg = compose("eval", overrides=overrides)
+    cli._eval(cfg)
     stdout = capsys.readouterr().out
     assert f"benchmark {benchmark}: {len(names)} sequences" in stdout
     # VID's track 3 appears in frame 2: it is evaluated from there

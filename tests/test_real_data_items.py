@@ -1,14 +1,15 @@
 """Real-data pair items stay bit for bit what they were before the dataset registry existed.
 
-The digests below were computed at commit 47828eb (``TrackingPairs`` calling
-``readers.load_dataset``'s if-chain, one YAML per layout), on the tiny
-folders of :mod:`tiny_datasets`: the pair sources built directly (every
-layout, the real-data extras, negatives) and built from each data config
-(``data=<layout> data.root=...``, ``data=mix`` with every root set), train and
-val; the otb, vot and vid configs differ from got10k's only in values that
-``test_data_configs.py`` pins. A digest that changes means seeded runs on real
-data no longer reproduce: fix the code, do not update the digest (unless numpy
-or OpenCV themselves changed their output, which the message then has to say).
+The digests below were computed with the code of commit 47828eb
+(``TrackingPairs`` calling ``readers.load_dataset``'s if-chain, one YAML per
+layout) on the tiny folders of :mod:`tiny_datasets`: the pair sources built
+directly (every layout, the real-data extras, negatives), and ``data=mix``
+built from its config with every root set (every reader, in the mix's source
+order; train and val). ``test_data_configs.py`` pins the resolved node of every
+data config, which with the direct sources pins their items. A digest that
+changes means seeded runs on real data no longer reproduce: fix the code, do
+not update the digest (unless numpy or OpenCV themselves changed their output,
+which the message then has to say).
 """
 
 from __future__ import annotations
@@ -37,10 +38,7 @@ EXPECTED = {
     "lasot_test": "2139d2e6bde425c953ae469302637f5d9b423e9f",
     "coco": "9b31c6a6fcefa8352a6417277f599526c0350a79",
     "coco_negatives": "b81a1ee611315870f41069f9e8157d1e34eb250f",
-    "config_got10k": "cb01fe816ee61f7e6c1afbcf6ebba7cb15b02044",
-    "config_lasot": "8e37b912e3a56a912ea388f441e8f3a8a64608e0",
-    "config_coco": "80645264b3da330411b1c9220ef40c0ec3971d60",
-    "config_mix": "616d307fb4f0ab0dc5fa78102fef18e5977e0ebe",
+    "config_mix": "0bb9eee4202368a83d62f938c9ce324e3b147453",
 }
 
 
@@ -94,15 +92,10 @@ def direct(name: str, roots: dict[str, Path]):
 
 def from_config(layout: str, roots: dict[str, Path]):
     """``(train, val)`` of ``data=<layout>`` with the tiny roots (and small enough size filters)."""
-    if layout == "mix":
-        overrides = [f"data.{k}_root={roots[k]}" for k in ("got10k", "vid", "otb", "vot", "lasot")]
-        overrides += [f"data.coco_root={roots['coco'] / 'images'}", f"data.coco_annotations={roots['coco_json']}",
-                      "+data.train.sources.coco.dataset.min_size=8", "+data.train.sources.lasot.dataset.min_size=4"]
-    elif layout == "coco":
-        overrides = [f"data.root={roots['coco'] / 'images'}", f"data.annotations={roots['coco_json']}",
-                     "data.min_size=8"]
-    else:
-        overrides = [f"data.root={roots[layout]}", "data.min_size=4"]
+    assert layout == "mix"
+    overrides = [f"data.{k}_root={roots[k]}" for k in ("got10k", "vid", "otb", "vot", "lasot")]
+    overrides += [f"data.coco_root={roots['coco'] / 'images'}", f"data.coco_annotations={roots['coco_json']}",
+                  "+data.train.sources.coco.dataset.min_size=8", "+data.train.sources.lasot.dataset.min_size=4"]
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
         cfg = compose("train", overrides=[f"data={layout}", *overrides])
     data = cfg.data
@@ -120,6 +113,7 @@ def test_pair_sources_are_bit_identical(name, roots):
 @pytest.mark.parametrize("layout", [n.removeprefix("config_") for n in EXPECTED if n.startswith("config_")])
 def test_data_configs_give_bit_identical_items(layout, roots):
     train, val = from_config(layout, roots)
-    parts = (pair_digest(train, 8 if layout == "mix" else 4), pair_digest(val, 2))
+    assert {train.source_of(i)[0] for i in range(16)} == set(range(len(train.names))) == set(range(7))
+    parts = (pair_digest(train, 16), pair_digest(val, 2))
     got = digest([np.frombuffer(p.encode(), np.uint8) for p in parts])
     assert got == EXPECTED[f"config_{layout}"], layout
