@@ -25,7 +25,6 @@ ROOTS = ["data.root=/data/set"]
 CASES: dict[str, list[str]] = {  # one per config (roots set: they flow into the train and val nodes)
     "got10k_keys": ["data=got10k", *ROOTS, "data.frame_range=50", "data.min_size=4", "data.seed=3",
                     "data.exemplar_size=111"],
-    "got10k_tiny": ["data=got10k", *ROOTS, "experiment=tiny"],
     "otb": ["data=otb"],
     "vot": ["data=vot", *ROOTS],
     "vid_root": ["data=vid", *ROOTS],

@@ -190,19 +190,22 @@ def test_repetitions_are_pooled_like_the_toolkit(toolkit, tmp_path):
     assert got.speed_fps == pytest.approx(overall["speed_fps"], rel=1e-9)
 
 
-def test_siamtrack_eval_benchmark_got10k(toolkit, tmp_path, capsys):
-    # siamtrack-eval's own config and entry function (composed in-process: a subprocess adds seconds).
+def test_siamtrack_eval_benchmark_got10k(toolkit, tmp_path, capsys, monkeypatch):
+    # siamtrack-eval's own config and entry function (composed in-process: a subprocess adds seconds; the
+    # plots, seconds of matplotlib checked in test_eval_suite.py, are left out).
     from hydra import compose, initialize_config_dir
 
+    import siamtrack.cli.eval as cli
     from siamtrack.cli._hydra import CONFIG_DIR
-    from siamtrack.cli.eval import _eval
+
+    monkeypatch.setattr(cli, "save_plots", lambda results, out: [])
 
     root, _, report = toolkit
     out = tmp_path / "out"
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
         cfg = compose("eval", overrides=["bundle=null", "baselines=[static]", "benchmark=got10k", f"root={root}",
                                          "split=val", "protocols=[ope]", f"output={out}", "progress=false"])
-    _eval(cfg)
+    cli._eval(cfg)
     stdout = capsys.readouterr().out
     assert stdout.splitlines()[0] == "benchmark got10k: 3 sequences, 18 frames"  # what was read, then the table
     header = stdout.splitlines()[1].split()

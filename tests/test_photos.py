@@ -149,18 +149,20 @@ def test_photo_clip_ground_truth_is_the_pasted_object(tmp_path):
             np.testing.assert_allclose(found, box, atol=1.0)  # a pixel at alpha 0.50x may round either way
 
 
-def test_eval_cli_runs_the_photo_benchmark_and_records_its_photos(tmp_path, capsys):
+def test_eval_cli_runs_the_photo_benchmark_and_records_its_photos(tmp_path, capsys, monkeypatch):
     import json
 
     from hydra import compose, initialize_config_dir
 
+    import siamtrack.cli.eval as cli
     from siamtrack.cli._hydra import CONFIG_DIR
-    from siamtrack.cli.eval import _eval
+
+    monkeypatch.setattr(cli, "save_plots", lambda results, out: [])  # seconds of matplotlib, tested elsewhere
 
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
         cfg = compose("eval", overrides=["bundle=null", "benchmark=photos", "num_sequences=2", "length=6",
                                          "baselines=[ncc]", "protocols=[ope]", f"output={tmp_path}", "progress=false"])
-    _eval(cfg)
+    cli._eval(cfg)
     out = capsys.readouterr().out
     assert "photo benchmark: 2 clips cut from split eval" in out and "eval (photo benchmark only)" in out
     record = json.loads((tmp_path / "results.json").read_text())["photos"]
