@@ -8,7 +8,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 
@@ -22,6 +21,7 @@ from siamtrack.eval.sweep import format_summary, metric_value, summarize_sweep
 from siamtrack.eval.vot import VotSettings
 from test_eval import moving_square
 from test_runtime_bundle import make_square_clip, make_toy_bundle
+from tiny_datasets import write_got10k, write_lasot, write_otb_sequence, write_vid, write_vot
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -178,16 +178,6 @@ def test_summarize_sweep(tmp_path):
 # ----------------------------------------------------------------------------- CLI
 
 
-def write_otb(root: Path, seq: Sequence, attributes: str | None = None) -> None:
-    folder = root / seq.name
-    (folder / "img").mkdir(parents=True)
-    for i in range(len(seq)):
-        cv2.imwrite(str(folder / "img" / f"{i + 1:04d}.png"), seq.frame(i))
-    np.savetxt(folder / "groundtruth_rect.txt", seq.boxes, fmt="%g", delimiter=",")
-    if attributes:
-        (folder / "attributes.txt").write_text(attributes)
-
-
 def run_cli(args: list[str], cwd: Path, env: dict) -> subprocess.CompletedProcess:
     cmd = [sys.executable, "-m", "siamtrack.cli.eval", *args, "progress=false", "threads=1"]
     return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=240, env=env)
@@ -195,8 +185,8 @@ def run_cli(args: list[str], cwd: Path, env: dict) -> subprocess.CompletedProces
 
 def test_cli_bundles_baselines_vot_attributes(tmp_path, toy_bundle, subprocess_env):
     root = tmp_path / "otb"
-    write_otb(root, textured_sequence("s0", n=10), attributes="fast_motion, occlusion")
-    write_otb(root, textured_sequence("s1", n=10, seed=1))
+    write_otb_sequence(root, textured_sequence("s0", n=10), suffix=".png", attributes="fast_motion, occlusion")
+    write_otb_sequence(root, textured_sequence("s1", n=10, seed=1), suffix=".png")
     attrs = tmp_path / "attrs.txt"
     attrs.write_text("s1: clutter\nghost: occlusion  # not in the benchmark\n")
     out = tmp_path / "out"
@@ -232,7 +222,7 @@ def test_cli_rejects_bad_overrides(tmp_path, toy_bundle, subprocess_env):
 
 def test_cli_multirun_sweep_summary(tmp_path, toy_bundle, subprocess_env):
     root = tmp_path / "otb"
-    write_otb(root, square_sequence("s0", n=8))
+    write_otb_sequence(root, square_sequence("s0", n=8), suffix=".png")
     sweep = tmp_path / "sweep"
     proc = run_cli(["-m", f"bundle={toy_bundle}", "baselines=[]", "benchmark=otb", f"root={root}",
                     "protocols=[ope]", "tracker.window_influence=0.0,1.0", f"hydra.sweep.dir={sweep}"],
@@ -249,7 +239,7 @@ def test_cli_multirun_sweep_summary(tmp_path, toy_bundle, subprocess_env):
 
 
 def test_load_attributes_formats(tmp_path):
-    from siamtrack.eval.otb import apply_attributes, load_attributes
+    from siamtrack.data.readers import apply_attributes, load_attributes
 
     text = tmp_path / "a.txt"
     text.write_text("# name then tags\nBasketball occlusion\tfast_motion\nBiker: scale_variation, clutter\nBolt\n")
@@ -262,3 +252,38 @@ def test_load_attributes_formats(tmp_path):
     seqs = [textured_sequence("Basketball", n=2), textured_sequence("Other", n=2, attributes=("x",))]
     assert apply_attributes(seqs, attrs) == ["Biker"]
     assert seqs[0].attributes == ("occlusion",) and seqs[1].attributes == ("x",)
+
+
+@pytest.mark.parametrize("benchmark, write, names", [  # split=null: the reader's evaluation split
+    ("got10k", lambda root: write_got10k(root, "val", n=2, length=8), ["GOT-10k_Val_000001", "GOT-10k_Val_000002"]),
+    ("lasot", write_lasot, ["cat-2"]),  # LaSOT's evaluation split: test (testing_set.txt)
+    ("vot", write_vot, ["ball", "car"]),
+    ("vid", lambda root: write_vid(root, split="val"),
+     ["ILSVRC2015_VID_val_0000/ILSVRC2015_val_00000000/0", "ILSVRC2015_VID_val_0000/ILSVRC2015_val_00000000/3"]),
+])
+def test_eval_cli_reads_every_training_layout(benchmark, write, names, tmp_path, toy_bundle, capsys, monkeypatch):
+    # siamtrack-eval's own config and entry function, composed in-process (a subprocess adds seconds); the
+    # plots (seconds of matplotlib, checked by the tests above) are left out.
+    from hydra import compose, initialize_config_dir
+
+    import siamtrack.cli.eval as cli
+    from siamtrack.cli._hydra import CONFIG_DIR
+
+    monkeypatch.setattr(cli, "save_plots", lambda results, out: [])
+
+    root, out = tmp_path / benchmark, tmp_path / "out"
+    write(root)
+    overrides = [f"bundle={toy_bundle}", "name=toy", "baselines=[static]", f"benchmark={benchmark}", f"root={root}",
+                 "vot.eao_range=[2,8]", f"output={out}", "progress=false", "threads=1"]
+    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
+        cfg = compose("eval", overrides=overrides)
+    cli._eval(cfg)
+    stdout = capsys.readouterr().out
+    assert f"benchmark {benchmark}: {len(names)} sequences" in stdout
+    # VID's track 3 appears in frame 2: it is evaluated from there
+    assert ("1 sequence(s) whose target appears after frame 0 start at its first box" in stdout) == (benchmark == "vid")
+    trackers = json.loads((out / "results.json").read_text())["trackers"]
+    assert list(trackers) == ["toy", "static"]
+    assert [s["name"] for s in trackers["toy"]["sequences"]] == names
+    assert trackers["toy"]["vot"]["aggregate"]["eao_range"] == [2, 8]  # default protocols: ope + vot
+    assert ("got10k" in trackers["toy"]) == (benchmark == "got10k")  # benchmark=got10k implies its protocol
