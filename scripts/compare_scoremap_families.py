@@ -95,8 +95,8 @@ def main() -> None:
         ckpt, seconds, final = train(family, args)
         bundle = args.out / "bundles" / family
         meta, report = export_checkpoint(ckpt, bundle)
-        print(f"{family}: bundle {bundle} (response {meta['geometry']['response_size']}² at stride "
-              f"{meta['geometry']['total_stride']}, parity worst rel {report.worst_rel:.1e}); val {final}",
+        print(f"{family}: bundle {bundle} (response {meta.geometry.response_size}² at stride "
+              f"{meta.geometry.total_stride}, parity worst rel {report.worst_rel:.1e}); val {final}",
               flush=True)
         runs[family] = {"checkpoint": str(ckpt), "bundle": str(bundle), "train_seconds": seconds, "val": final}
 

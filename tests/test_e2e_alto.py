@@ -43,7 +43,7 @@ def test_alto_train_export_generator_only_and_track(tmp_path: Path, subprocess_e
                           cwd=ROOT, env=subprocess_env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-4000:]
     assert "parity vs PyTorch" in proc.stdout
-    meta = load_bundle_meta(tmp_path / "bundle")
+    meta = load_bundle_meta(tmp_path / "bundle").to_dict()
     assert meta["family"] == "alto" and meta["head"]["type"] == "score_map"
     assert meta["geometry"]["response_size"] == 17 and meta["tracker"]["scale_num"] == 3
     # No discriminator weight made it into the graphs: D's classifier is the only [1, C, 3, 3] conv.

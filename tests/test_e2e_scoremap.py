@@ -4,6 +4,8 @@ The runtime has no family-specific code: each bundle is tracked by the score-map
 tracker through ``head.type == "score_map"`` and ``head.response_output``.
 """
 
+import json
+
 import numpy as np
 import pytest
 
@@ -41,9 +43,11 @@ def test_training_ran_and_reports_each_map(exported):
 
 
 def test_bundle_describes_a_score_map_head_on_a_consistent_grid(exported):
-    family, _, meta, _, out = exported
+    family, _, typed, _, out = exported
     stride, size, outputs = EXPECTED[family]
-    assert load_bundle_meta(out) == meta and meta["family"] == family
+    assert load_bundle_meta(out) == typed
+    meta = typed.to_dict()  # the bundle.json content
+    assert json.loads((out / "bundle.json").read_text()) == meta and meta["family"] == family
     assert meta["head"]["type"] == "score_map" and meta["head"]["response_output"] == "response"
     assert meta["geometry"]["total_stride"] == stride and meta["geometry"]["response_size"] == size
     shapes = {o["name"]: o["shape"] for o in meta["graphs"]["search"]["outputs"]}

@@ -26,7 +26,7 @@ def test_train_export_track(tmp_path: Path, subprocess_env):
     exported = run("siamtrack.cli.export", f"checkpoint={ckpt}", f"output={tmp_path}/bundle",
                    "+tracker.window_influence=0.3", env=subprocess_env)
     assert "parity vs PyTorch" in exported.stdout
-    meta = load_bundle_meta(tmp_path / "bundle")
+    meta = load_bundle_meta(tmp_path / "bundle").to_dict()
     assert meta["family"] == "siamfc" and meta["tracker"]["window_influence"] == 0.3
 
     seq = render_sequence(seed=11, index=0, length=10)

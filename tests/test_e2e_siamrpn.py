@@ -32,7 +32,7 @@ def test_train_export_track(tmp_path: Path, subprocess_env):
     # in-process export: the CLI wrapper is family-agnostic and covered by the SiamFC e2e test
     _, report = export_checkpoint(ckpt, tmp_path / "bundle", tracker_overrides={"window_influence": 0.3})
     assert report.worst_rel <= 1e-4 and "synthetic pair search loc N=3" in str(report)
-    meta = load_bundle_meta(tmp_path / "bundle")
+    meta = load_bundle_meta(tmp_path / "bundle").to_dict()
     assert meta["family"] == "siamrpn" and meta["head"]["type"] == "rpn"
     assert meta["tracker"]["window_influence"] == 0.3 and len(meta["anchors"]["boxes"]) == 5 * 17 * 17
 

@@ -72,11 +72,11 @@ def test_apply_tracker_overrides(toy_bundle):
 
     meta = load_bundle_meta(toy_bundle)
     new = apply_tracker_overrides(meta, {"window_influence": 0.4, "scale_lr": None})
-    assert new["tracker"]["window_influence"] == 0.4 and meta["tracker"]["window_influence"] == 0.176
-    assert new["tracker"]["scale_lr"] == meta["tracker"]["scale_lr"]     # None keeps the bundle's value
+    assert new.tracker["window_influence"] == 0.4 and meta.tracker["window_influence"] == 0.176
+    assert new.tracker["scale_lr"] == meta.tracker["scale_lr"]     # None keeps the bundle's value
     with pytest.raises(ValueError, match=r"\['penalty_k'\].*window_influence"):
         apply_tracker_overrides(meta, {"penalty_k": 0.1})
-    assert apply_tracker_overrides(meta, {"subpixel": True}, allow_new_keys=True)["tracker"]["subpixel"]
+    assert apply_tracker_overrides(meta, {"subpixel": True}, allow_new_keys=True).tracker["subpixel"]
 
 
 def test_bundle_factory_builds_overridden_trackers(toy_bundle):

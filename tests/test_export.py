@@ -37,7 +37,8 @@ def exported(tmp_path_factory):
 
 
 def test_bundle_json_describes_everything_the_runtime_needs(exported):
-    _, meta, _, out = exported
+    _, typed, _, out = exported
+    meta = typed.to_dict()  # the bundle.json content
     on_disk = json.loads((out / "bundle.json").read_text())
     assert on_disk == meta
     assert meta["geometry"] == {"exemplar_size": 127, "search_size": 255, "total_stride": 8,

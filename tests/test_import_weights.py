@@ -324,7 +324,8 @@ def test_siamfc_pytorch_bundle_reproduces_the_peer_network(siamfc_pytorch_bundle
 
 
 def test_siamfc_pytorch_bundle_carries_the_source_conventions(siamfc_pytorch_bundle):
-    _, ckpt, bundle, meta, _ = siamfc_pytorch_bundle
+    _, ckpt, bundle, typed, _ = siamfc_pytorch_bundle
+    meta = typed.to_dict()  # the bundle.json content
     assert json.loads((bundle / "bundle.json").read_text()) == meta
     assert meta["family"] == "siamfc" and meta["head"]["type"] == "score_map"
     assert meta["input"] == {"layout": "NCHW", "colour_order": "RGB", "range": [0, 255],
@@ -452,7 +453,8 @@ def test_pysot_alexnet_key_layout_in_a_dataparallel_snapshot(tmp_path):
 
 
 def test_pysot_bundle_carries_the_source_conventions(pysot_bundle):
-    _, config, ckpt, bundle, meta, _ = pysot_bundle
+    _, config, ckpt, bundle, typed, _ = pysot_bundle
+    meta = typed.to_dict()  # the bundle.json content
     assert meta["family"] == "siamrpn" and meta["head"]["type"] == "rpn"
     assert meta["input"]["colour_order"] == "BGR" and meta["input"]["range"] == [0, 255]
     assert meta["geometry"] == {"exemplar_size": 127, "search_size": 287, "total_stride": 8,
@@ -483,7 +485,7 @@ def pysot_anchor_shapes(stride=8, ratios=(0.33, 0.5, 1, 2, 3), scales=(8,)):
 
 
 def test_pysot_bundle_has_pysots_truncated_anchor_shapes(pysot_bundle):
-    meta = pysot_bundle[4]
+    meta = pysot_bundle[4].to_dict()
     assert meta["anchors"]["rounding"] == "pysot"
     boxes = np.asarray(meta["anchors"]["boxes"]).reshape(5, -1, 4)
     assert [tuple(b[0, 2:]) for b in boxes] == [tuple(map(float, s)) for s in pysot_anchor_shapes()]

@@ -12,7 +12,7 @@ import pytest
 from siamtrack.eval.baselines import TemplateMatchingTracker
 from siamtrack.geometry import box_center, iou_xywh
 from siamtrack.runtime import load_bundle_meta, tracker_from_backend
-from siamtrack.runtime.backend import OrtBackend
+from siamtrack.runtime.backends.onnxruntime import OrtBackend
 from siamtrack.runtime.kalman import ConstantVelocityKalman
 from siamtrack.runtime.median_flow import MedianFlow, grid_points
 from siamtrack.runtime.multi import (Hysteresis, MultiTargetConfig, MultiTargetController, ScoreConfidence,

@@ -43,9 +43,9 @@ def int8_bundle(fp32_bundle, tmp_path_factory):
 def test_int8_bundle_records_precision_and_agreement(int8_bundle):
     out, meta = int8_bundle
     on_disk = load_bundle_meta(out)  # also verifies the new graphs' hashes
-    assert on_disk == json.loads((out / "bundle.json").read_text()) == meta
-    assert meta["precision"] == "int8"
-    q = meta["quantization"]
+    assert on_disk.to_dict() == json.loads((out / "bundle.json").read_text()) == meta.to_dict()
+    assert meta.precision == "int8"
+    q = meta.quantization
     assert q["format"] == "QDQ" and q["per_channel"] and q["calibration_pairs"] == 8
     agree = q["fp32_agreement"]
     assert agree["pairs"] == 4 and agree["correlation_mean"] >= FAST.min_correlation
@@ -110,4 +110,4 @@ def test_export_cli_quantizes(tmp_path, subprocess_env):
                "quantize_options.calibration_pairs=4", "quantize_options.check_pairs=2")
     assert "int8 (QDQ" in proc.stdout
     meta = load_bundle_meta(tmp_path / "b8")
-    assert meta["precision"] == "int8" and meta["source"]["checkpoint"] == str(ckpt.resolve())
+    assert meta.precision == "int8" and meta.source["checkpoint"] == str(ckpt.resolve())

@@ -161,9 +161,9 @@ def bundle(tmp_path: Path) -> Path:
 
 def test_valid_bundle_loads(bundle: Path) -> None:
     meta = load_bundle_meta(bundle)
-    assert meta["head"]["type"] == "score_map"
-    assert load_bundle_meta(bundle / "bundle.json")["family"] == "siamfc"
-    assert sha256_file(bundle / "search.onnx") == meta["files"]["search"]["sha256"]
+    assert meta.head.type == "score_map"
+    assert load_bundle_meta(bundle / "bundle.json").family == "siamfc"
+    assert sha256_file(bundle / "search.onnx") == meta.files["search"].sha256
 
 
 def test_modified_file_is_named(bundle: Path) -> None:

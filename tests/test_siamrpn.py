@@ -378,7 +378,8 @@ def bundles(tmp_path_factory) -> dict:
 
 @pytest.mark.parametrize("case", CASES)
 def test_bundle_describes_the_rpn(bundles, case):
-    _, meta, report, out, search = bundles[case]
+    _, typed, report, out, search = bundles[case]
+    meta = typed.to_dict()  # the bundle.json content
     r = (search - 255) // 8 + 17
     assert json.loads((out / "bundle.json").read_text()) == meta
     assert meta["family"] == "siamrpn" and meta["head"] == {"type": "rpn", "cls_output": "cls", "loc_output": "loc"}

@@ -13,7 +13,6 @@ fraction of the compute limit reached.
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Any, Callable
 
@@ -27,29 +26,26 @@ from siamtrack.bench.report import format_table, write_json
 from siamtrack.data.sequences import render_sequence
 from siamtrack.engine.checkpoint import CheckpointError
 from siamtrack.models.registry import UnsafeConfigError
-from siamtrack.runtime import load_bundle_meta, load_tracker
+from siamtrack.runtime import BundleMeta, load_bundle_meta, load_tracker
+from siamtrack.runtime.loop import run_tracker
+from siamtrack.runtime.siamfc import ScoreMapParams
 
 __all__ = ["frame_latencies", "search_flops_per_frame", "bench_runtime"]
 
 
 def frame_latencies(tracker, seq) -> np.ndarray:
     """``[T - 1]`` seconds of each ``update`` (crop + inference + post-processing) over ``seq``."""
-    tracker.init(seq.frame(0), seq.boxes[0])
-    out = np.empty(len(seq) - 1)
-    for i in range(1, len(seq)):
-        t = time.perf_counter()
-        tracker.update(seq.frame(i))
-        out[i - 1] = time.perf_counter() - t
-    return out
+    run = run_tracker(tracker, (seq.frame(i) for i in range(len(seq))), seq.boxes[0], partial_on_error=False)
+    return run.frame_seconds[1:]
 
 
-def _crops_per_frame(meta: dict) -> int:
-    return int(meta["tracker"].get("scale_num", 1)) if meta["head"]["type"] == "score_map" else 1
+def _crops_per_frame(meta: BundleMeta) -> int:
+    return meta.params.scale_num if isinstance(meta.params, ScoreMapParams) else 1
 
 
-def search_flops_per_frame(model: torch.nn.Module, meta: dict) -> float:
+def search_flops_per_frame(model: torch.nn.Module, meta: BundleMeta) -> float:
     """FLOPs of the search graph for one frame (``scale_num`` crops for score-map bundles)."""
-    z_side, x_side = meta["geometry"]["exemplar_size"], meta["geometry"]["search_size"]
+    z_side, x_side = meta.geometry.exemplar_size, meta.geometry.search_size
     with torch.no_grad():
         kernels = model.template_branch(torch.zeros(1, 3, z_side, z_side))
         kernels = kernels if isinstance(kernels, tuple) else (kernels,)
@@ -59,7 +55,7 @@ def search_flops_per_frame(model: torch.nn.Module, meta: dict) -> float:
     return float(counter.get_total_flops())
 
 
-def _source_model(meta: dict, checkpoint: str | None) -> tuple[torch.nn.Module | None, str | None, str | None]:
+def _source_model(meta: BundleMeta, checkpoint: str | None) -> tuple[torch.nn.Module | None, str | None, str | None]:
     """The torch baseline's model from an explicitly given ``checkpoint``; ``(model, path, note)``.
 
     ``bundle.json``'s ``source.checkpoint`` is never followed on its own: a
@@ -75,7 +71,7 @@ def _source_model(meta: dict, checkpoint: str | None) -> tuple[torch.nn.Module |
     from siamtrack.export.model_io import load_model
     from siamtrack.runtime.bundle import sha256_file
 
-    recorded = meta.get("source") if isinstance(meta.get("source"), dict) else {}
+    recorded = meta.source or {}
     if not checkpoint:
         hint = f" (the bundle names {recorded['checkpoint']!r}; pass it if you trust it)" \
             if recorded.get("checkpoint") else ""
@@ -110,8 +106,6 @@ def _profile(bundle: str, seq, threads: int, lines: int = 28) -> str | None:
 
 def bench_runtime(cfg) -> dict[str, Any]:
     """Time the bundles of ``cfg.cli`` (bundle, checkpoint, threads, frames, rounds, clip_seed, torch, profile, out)."""
-    from siamtrack.export.torch_backend import torch_tracker
-
     opts = cfg.cli
     raw = opts.bundle
     bundles = [str(b) for b in (raw if isinstance(raw, ListConfig) else [raw]) if b]
@@ -133,12 +127,12 @@ def bench_runtime(cfg) -> dict[str, Any]:
     for threads in [int(t) for t in opts.threads]:
         torch.set_num_threads(threads)
         makers: dict[str, Callable[[], Any]] = {
-            f"{Path(b).name} ({metas[b].get('precision', 'fp32')} ort)": (lambda b=b: load_tracker(b, threads=threads))
+            f"{Path(b).name} ({metas[b].precision_label} ort)": (lambda b=b: load_tracker(b, threads=threads))
             for b in bundles}
-        precision_of = {f"{Path(b).name} ({metas[b].get('precision', 'fp32')} ort)": metas[b].get("precision", "fp32")
+        precision_of = {f"{Path(b).name} ({metas[b].precision_label} ort)": metas[b].precision_label
                         for b in bundles}
         if model is not None:
-            makers["torch eager (fp32)"] = lambda: torch_tracker(model, first)
+            makers["torch eager (fp32)"] = lambda: load_tracker(bundles[0], backend="torch", model=model)
             precision_of["torch eager (fp32)"] = "fp32"
         lat: dict[str, list[np.ndarray]] = {name: [] for name in makers}
         for _ in range(int(opts.rounds)):

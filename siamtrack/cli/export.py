@@ -35,13 +35,13 @@ def _export(cfg: DictConfig) -> None:
         text = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         sys.exit(f"error: {text}\nnothing was written to {Path(cfg.output)}")
     print(report)
-    if meta["precision"] == "int8":
-        agree = meta["quantization"]["fp32_agreement"]
-        print(f"int8 (QDQ, per-channel weights, {meta['quantization']['calibration_pairs']} calibration pairs): "
+    if meta.precision == "int8":
+        agree = meta.quantization["fp32_agreement"]
+        print(f"int8 (QDQ, per-channel weights, {meta.quantization['calibration_pairs']} calibration pairs): "
               f"response correlation with fp32 {agree['correlation_mean']:.4f} (min {agree['correlation_min']:.4f}), "
               f"peak {agree['peak_distance_cells_mean']:.2f} cells apart on {agree['pairs']} held-out pairs")
-    print(f"wrote bundle {Path(cfg.output).resolve()} ({meta['family']}, response "
-          f"{meta['geometry']['response_size']}x{meta['geometry']['response_size']})")
+    side = meta.geometry.response_size
+    print(f"wrote bundle {Path(cfg.output).resolve()} ({meta.family}, response {side}x{side})")
 
 
 def main() -> None:

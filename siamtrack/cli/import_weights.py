@@ -29,10 +29,10 @@ def _import(cfg: DictConfig) -> None:
     except (WeightImportError, ParityError, BundleError) as err:  # the export publishes nothing on failure
         sys.exit(f"error: {err}\nnothing was written to {Path(cfg.output)}")
     print(report)
-    geo = meta["geometry"]
-    print(f"wrote bundle {Path(cfg.output).resolve()} ({cfg.source} -> {meta['family']}, "
-          f"{meta['input']['colour_order']} {meta['input']['range'][0]}-{meta['input']['range'][1]}, "
-          f"search {geo['search_size']}, response {geo['response_size']}x{geo['response_size']})")
+    geo, spec = meta.geometry, meta.input
+    print(f"wrote bundle {Path(cfg.output).resolve()} ({cfg.source} -> {meta.family}, "
+          f"{spec.colour_order} {spec.range[0]}-{spec.range[1]}, "
+          f"search {geo.search_size}, response {geo.response_size}x{geo.response_size})")
 
 
 def main() -> None:

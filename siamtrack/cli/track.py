@@ -33,7 +33,6 @@ torch-free runtime only.
 from __future__ import annotations
 
 import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
@@ -44,50 +43,16 @@ from tqdm import tqdm
 
 from siamtrack.cli._hydra import run_hydra
 from siamtrack.geometry import validate_box
-from siamtrack.runtime import BundleError, OrtBackend, Tracker, load_bundle_meta, load_tracker, tracker_from_backend
-from siamtrack.runtime.multi import MultiTargetConfig, MultiTargetController, validate_boxes
+from siamtrack.runtime import BundleError, BundleMeta, load_bundle_meta, load_tracker, tracker_factory
+from siamtrack.runtime.loop import TrackingAborted, TrackRun, run_tracker
+from siamtrack.runtime.multi import MultiTargetConfig, MultiTargetController, TargetState, validate_boxes
 from siamtrack.runtime.video import FrameReader, VideoSink, draw_box, target_colour
 
-__all__ = ["MultiTrackResult", "TrackResult", "TrackingAborted", "parse_box", "parse_boxes", "track_frames",
-           "track_multi", "write_multi_results", "write_results", "main"]
+__all__ = ["MultiTrackResult", "parse_box", "parse_boxes", "track_multi", "write_multi_results", "write_results",
+           "main"]
 
 _USAGE = ("usage: siamtrack-track bundle=exported/<name> input=<video|folder> box=[x,y,w,h] output=<dir> "
           "(or boxes=[[x,y,w,h],[x,y,w,h]] for several targets)")
-
-
-@dataclass
-class TrackResult:
-    """Output of :func:`track_frames`.
-
-    Attributes:
-        boxes: ``[T, 4]`` float64 ``(x, y, w, h)``; row 0 is the initial box.
-        scores: ``[T]`` float64; ``nan`` for frame 0.
-        seconds: Time spent inside ``tracker.init``/``tracker.update``.
-    """
-
-    boxes: np.ndarray
-    scores: np.ndarray
-    seconds: float = 0.0
-
-    @property
-    def fps(self) -> float:
-        """Frames per second of tracking time (all frames, init included)."""
-        return len(self.boxes) / self.seconds if self.seconds > 0 else float("inf")
-
-
-class TrackingAborted(RuntimeError):
-    """Tracking stopped at frame ``index``; ``partial`` holds the results of the frames before it.
-
-    Attributes:
-        index: The frame that failed (0-based).
-        partial: A :class:`TrackResult` / :class:`MultiTrackResult` of frames ``0 .. index - 1``.
-        cause: The original exception.
-    """
-
-    def __init__(self, index: int, partial, cause: BaseException) -> None:
-        text = str(cause) if str(cause).startswith(f"frame {index}:") else f"frame {index}: {cause}"
-        super().__init__(f"tracking stopped at {text}")
-        self.index, self.partial, self.cause = index, partial, cause
 
 
 def parse_box(box) -> np.ndarray:
@@ -134,50 +99,7 @@ def parse_boxes(boxes) -> np.ndarray:
     return validate_boxes(list(boxes) if not isinstance(boxes, np.ndarray) else boxes)
 
 
-def track_frames(tracker: Tracker, frames: Iterable[np.ndarray], box, on_frame=None) -> TrackResult:
-    """Run ``tracker`` over ``frames``, starting from ``box`` on the first frame.
-
-    Args:
-        tracker: Any runtime tracker.
-        frames: Iterable of ``[H, W, 3]`` uint8 BGR frames.
-        box: Initial ``(x, y, w, h)``.
-        on_frame: Optional ``callback(index, frame, box, score)`` after each frame.
-
-    Returns:
-        :class:`TrackResult`.
-
-    Raises:
-        ValueError: if ``frames`` is empty.
-        TrackingAborted: when reading or tracking a frame after the first one
-            fails (or is interrupted); it carries the frames tracked before.
-    """
-    boxes: list[np.ndarray] = []
-    scores: list[float] = []
-    seconds = 0.0
-    partial = lambda: TrackResult(np.stack(boxes), np.asarray(scores, dtype=np.float64), seconds)  # noqa: E731
-    try:
-        for index, frame in enumerate(frames):
-            start = time.perf_counter()
-            if index == 0:
-                tracker.init(frame, box)
-                result, score = validate_box(box), float("nan")
-            else:
-                result, score = tracker.update(frame)
-            seconds += time.perf_counter() - start
-            boxes.append(np.asarray(result, dtype=np.float64))
-            scores.append(score)
-            if on_frame is not None:
-                on_frame(index, frame, result, score)
-    except (Exception, KeyboardInterrupt) as exc:
-        if not boxes:
-            raise
-        raise TrackingAborted(len(boxes), partial(), exc) from exc
-    if not boxes:
-        raise ValueError("no frames to track")
-    return partial()
-
-
-def write_results(result: TrackResult, output: Path) -> None:
+def write_results(result: TrackRun, output: Path) -> None:
     """Write ``boxes.txt`` (``%.2f``, comma-separated) and ``scores.txt`` into ``output``."""
     np.savetxt(output / "boxes.txt", result.boxes, fmt="%.2f", delimiter=",")
     np.savetxt(output / "scores.txt", result.scores, fmt="%.6f")
@@ -205,6 +127,30 @@ class MultiTrackResult:
         return len(self.boxes) / self.seconds if self.seconds > 0 else float("inf")
 
 
+class _Targets:
+    """A :class:`MultiTargetController` behind :func:`~siamtrack.runtime.loop.run_tracker`'s tracker interface.
+
+    Boxes are ``[K, 4]`` and scores ``[K]`` per frame; the tracked/lost flags
+    and the states (for drawing) are kept here, frame by frame.
+    """
+
+    def __init__(self, controller: MultiTargetController) -> None:
+        self.controller = controller
+        self.states: list[TargetState] = []
+        self.tracked: list[list[bool]] = []
+
+    def _keep(self, states: list[TargetState]) -> None:
+        self.states = states
+        self.tracked.append([s.tracked for s in states])
+
+    def init(self, frame: np.ndarray, boxes: np.ndarray) -> None:
+        self._keep(self.controller.init(frame, boxes))
+
+    def update(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        self._keep(self.controller.update(frame))
+        return np.stack([s.box for s in self.states]), np.array([s.score for s in self.states])
+
+
 def track_multi(controller: MultiTargetController, frames: Iterable[np.ndarray], boxes,
                 on_frame=None) -> MultiTrackResult:
     """Run ``controller`` over ``frames``, starting from ``boxes`` on the first frame.
@@ -223,27 +169,19 @@ def track_multi(controller: MultiTargetController, frames: Iterable[np.ndarray],
         ValueError: if ``frames`` is empty.
         TrackingAborted: when a frame after the first one fails; it carries the frames tracked before.
     """
-    boxes_out, scores, tracked = [], [], []
-    seconds = 0.0
-    partial = lambda: MultiTrackResult(np.stack(boxes_out), np.asarray(scores, dtype=np.float64),  # noqa: E731
-                                       np.asarray(tracked, dtype=bool), seconds)
+    targets = _Targets(controller)
+
+    def result(run: TrackRun) -> MultiTrackResult:
+        tracked = np.asarray(targets.tracked[:len(run.boxes)], dtype=bool)
+        return MultiTrackResult(run.boxes, run.scores, tracked, run.seconds)
+
+    def callback(index: int, frame: np.ndarray, _boxes: np.ndarray, _scores: np.ndarray) -> None:
+        on_frame(index, frame, targets.states)
+
     try:
-        for index, frame in enumerate(frames):
-            start = time.perf_counter()
-            states = controller.init(frame, boxes) if index == 0 else controller.update(frame)
-            seconds += time.perf_counter() - start
-            boxes_out.append(np.stack([s.box for s in states]))
-            scores.append([s.score for s in states])
-            tracked.append([s.tracked for s in states])
-            if on_frame is not None:
-                on_frame(index, frame, states)
-    except (Exception, KeyboardInterrupt) as exc:
-        if not boxes_out:
-            raise
-        raise TrackingAborted(len(boxes_out), partial(), exc) from exc
-    if not boxes_out:
-        raise ValueError("no frames to track")
-    return partial()
+        return result(run_tracker(targets, frames, validate_boxes(boxes), callback if on_frame else None))
+    except TrackingAborted as exc:
+        raise TrackingAborted(exc.index, result(exc.partial), exc.cause) from exc.cause
 
 
 def write_multi_results(result: MultiTrackResult, output: Path) -> None:
@@ -264,12 +202,12 @@ def _initial_boxes(cfg) -> np.ndarray:
     return parse_box(box)[None] if box is not None else parse_boxes(boxes)
 
 
-def _multi_config(cfg, meta: dict) -> MultiTargetConfig:
+def _multi_config(cfg, meta: BundleMeta) -> MultiTargetConfig:
     """``cfg.multi`` as a :class:`MultiTargetConfig`; ``confidence: auto`` picks by head type."""
     values = OmegaConf.to_container(cfg.multi, resolve=True) if cfg.get("multi") is not None else {}
     if values.get("confidence", "auto") == "auto":
         # SiamRPN scores are probabilities; score maps are unbounded, so compare them with the start.
-        values["confidence"] = "raw" if meta.get("head", {}).get("type") == "rpn" else "relative"
+        values["confidence"] = "raw" if meta.head.type == "rpn" else "relative"
     return MultiTargetConfig.from_mapping(values)
 
 
@@ -277,8 +215,8 @@ def _track_many(cfg, boxes: np.ndarray, reader: FrameReader, output: Path, provi
     """Several targets: one tracker each on a shared backend, driven by the controller."""
     meta = load_bundle_meta(cfg.bundle)
     config = _multi_config(cfg, meta)  # settings errors before the sessions load
-    backend = OrtBackend(cfg.bundle, meta, providers=providers, threads=cfg.threads)
-    controller = MultiTargetController(lambda: tracker_from_backend(backend, meta), config)
+    make_tracker = tracker_factory(cfg.bundle, meta=meta, providers=providers, threads=cfg.threads)
+    controller = MultiTargetController(make_tracker, config)
     progress = tqdm(total=len(reader) or None, unit="frame", disable=not cfg.show_progress)
     with VideoSink(output / "tracked.mp4", fps=reader.fps) as sink:
         def on_frame(index: int, frame: np.ndarray, states) -> None:
@@ -353,7 +291,7 @@ def _run_track(cfg) -> None:
             progress.update(1)
 
         try:
-            result = track_frames(tracker, reader, boxes[0], on_frame)
+            result = run_tracker(tracker, reader, boxes[0], on_frame)
         except TrackingAborted as exc:
             write_results(exc.partial, output)
             raise

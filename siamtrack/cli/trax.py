@@ -45,7 +45,7 @@ from omegaconf import OmegaConf
 
 from siamtrack.cli._hydra import run_hydra
 from siamtrack.geometry import validate_box
-from siamtrack.runtime import BundleError, OrtBackend, Tracker, load_bundle_meta, tracker_from_backend
+from siamtrack.runtime import BundleError, Tracker, load_bundle_meta, tracker_factory
 
 try:
     import trax
@@ -227,8 +227,9 @@ def _serve(cfg) -> None:
     try:
         bundle = _bundle_path(str(cfg.bundle))
         meta = load_bundle_meta(bundle)
-        backend = OrtBackend(bundle, meta, providers=providers, threads=cfg.threads)
-        tracker_from_backend(backend, meta)  # an unknown head type fails here, not at the first initialize
+        # One session pair for every object and re-initialisation; an unknown head type fails here,
+        # not at the first initialize.
+        make_tracker = tracker_factory(bundle, meta=meta, providers=providers, threads=cfg.threads)
     except ValueError as err:  # BundleError is one
         raise SystemExit(f"siamtrack-trax: error: {err}") from err
 
@@ -237,13 +238,13 @@ def _serve(cfg) -> None:
         server = trax.server.Server(
             [trax.Region.RECTANGLE, trax.Region.POLYGON], [trax.Image.PATH, trax.Image.MEMORY, trax.Image.BUFFER],
             ["color"], tracker_name=name, tracker_family="siamtrack",
-            tracker_description=f"siamtrack {meta.get('family', '?')} bundle ({meta['head']['type']} head)",
+            tracker_description=f"siamtrack {meta.family} bundle ({meta.head.type} head)",
             multiobject=bool(cfg.multiobject))
     except trax.TraxException as err:  # e.g. TRAX_SOCKET names a port nobody listens on
         raise SystemExit(f"siamtrack-trax: error: cannot open the TraX connection: {err}") from err
-    log.info("serving bundle %s (%s, %s head) over TraX", bundle, meta.get("family", "?"), meta["head"]["type"])
+    log.info("serving bundle %s (%s, %s head) over TraX", bundle, meta.family, meta.head.type)
     try:
-        answered = serve(server, lambda: tracker_from_backend(backend, meta), multiobject=bool(cfg.multiobject))
+        answered = serve(server, make_tracker, multiobject=bool(cfg.multiobject))
     except trax.TraxException as err:  # the client closed the stream without quit, or broke the protocol
         _fail(server, f"TraX connection failed: {err}")
     except ValueError as err:  # TraxInputError or the tracker refusing the input

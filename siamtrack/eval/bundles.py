@@ -1,28 +1,30 @@
 """Exported bundles as evaluation trackers, with tracker hyper-parameters overridable at eval time.
 
 A bundle's ``bundle.json`` carries the tracker hyper-parameters it was
-exported with (``meta["tracker"]``: window influence, scale step, penalty,
+exported with (its ``tracker`` block: window influence, scale step, penalty,
 learning rate ...). Sweeping them must not need a re-export, so
 :class:`BundleTrackerFactory` reads and verifies the metadata once, merges the
-overrides into ``meta["tracker"]`` and builds the tracker with
-:class:`siamtrack.runtime.OrtBackend` + :func:`siamtrack.runtime.tracker_from_backend`
--- exactly what :func:`siamtrack.runtime.load_tracker` does, minus the
-override. Only :mod:`siamtrack.runtime` is imported (numpy, cv2,
-onnxruntime), never torch, and only when a bundle is actually used.
+overrides into the ``tracker`` block (validated again, as at load) and builds
+trackers with :func:`siamtrack.runtime.tracker_factory` -- exactly what
+:func:`siamtrack.runtime.load_tracker` does, plus the override. Only
+:mod:`siamtrack.runtime` is imported (numpy, cv2, onnxruntime), never torch,
+and only when a bundle is actually used.
 """
 
 from __future__ import annotations
 
-import copy
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
+
+if TYPE_CHECKING:
+    from siamtrack.runtime import BundleMeta
 
 __all__ = ["apply_tracker_overrides", "BundleTrackerFactory"]
 
 
-def apply_tracker_overrides(meta: dict, overrides: Mapping[str, Any] | None,
-                            allow_new_keys: bool = False, where: str = "bundle") -> dict:
-    """A copy of ``meta`` whose ``meta["tracker"]`` is updated with ``overrides``.
+def apply_tracker_overrides(meta: BundleMeta, overrides: Mapping[str, Any] | None,
+                            allow_new_keys: bool = False, where: str = "bundle") -> BundleMeta:
+    """``meta`` with its ``tracker`` block updated with ``overrides``, validated as at load.
 
     Args:
         meta: Verified bundle metadata (left untouched).
@@ -35,21 +37,24 @@ def apply_tracker_overrides(meta: dict, overrides: Mapping[str, Any] | None,
         where: Name of the bundle for error messages.
 
     Returns:
-        The updated copy.
+        The updated :class:`~siamtrack.runtime.BundleMeta`.
 
     Raises:
         ValueError: naming an unknown key and the bundle's valid keys.
+        siamtrack.runtime.BundleError: for a value the tracker refuses (the key is named).
     """
-    meta = copy.deepcopy(meta)
-    tracker = meta.setdefault("tracker", {})
+    from siamtrack.runtime import BundleMeta
+
     updates = {k: v for k, v in (overrides or {}).items() if v is not None}
-    unknown = sorted(set(updates) - set(tracker))
+    unknown = sorted(set(updates) - set(meta.tracker))
     if unknown and not allow_new_keys:
         raise ValueError(f"{where}: tracker option(s) {unknown} are not in this bundle's tracker block "
-                         f"{sorted(tracker)} (head {meta.get('head', {}).get('type')!r}); fix the name, or set "
+                         f"{sorted(meta.tracker)} (head {meta.head.type!r}); fix the name, or set "
                          "tracker_allow_new=true for optional keys the tracker reads with a default")
-    tracker.update(updates)
-    return meta
+    if not updates:
+        return meta
+    return BundleMeta.from_dict({**meta.to_dict(), "tracker": {**meta.tracker, **updates}},
+                                where=f"{where} (tracker overrides {updates})")
 
 
 class BundleTrackerFactory:
@@ -68,7 +73,8 @@ class BundleTrackerFactory:
         allow_new_keys: See :func:`apply_tracker_overrides`.
 
     Raises:
-        siamtrack.runtime.BundleError: if the bundle fails verification.
+        siamtrack.runtime.BundleError: if the bundle fails verification or an override value is
+            refused (the key is named).
         ValueError: for an unknown override key.
     """
 
@@ -83,18 +89,19 @@ class BundleTrackerFactory:
         base = load_bundle_meta(self.bundle_dir)
         self.meta = apply_tracker_overrides(base, overrides, allow_new_keys, where=str(self.bundle_dir))
         self.overrides = {k: v for k, v in (overrides or {}).items() if v is not None}
-        self._backend = None
+        self._make = None
 
     def __call__(self):
         """A fresh tracker (``init`` / ``update``) on this bundle with the overridden parameters."""
-        from siamtrack.runtime import OrtBackend, tracker_from_backend
+        from siamtrack.runtime import tracker_factory
 
-        if self._backend is None:
-            self._backend = OrtBackend(self.bundle_dir, self.meta, providers=self.providers, threads=self.threads)
-        return tracker_from_backend(self._backend, self.meta)
+        if self._make is None:
+            self._make = tracker_factory(self.bundle_dir, meta=self.meta, providers=self.providers,
+                                         threads=self.threads)
+        return self._make()
 
     def info(self) -> dict:
         """Description for results.json: path, family, head, overrides and effective tracker parameters."""
-        return {"kind": "bundle", "bundle": str(self.bundle_dir), "family": self.meta.get("family"),
-                "head": self.meta.get("head", {}).get("type"), "tracker_overrides": dict(self.overrides),
-                "tracker": dict(self.meta.get("tracker", {}))}
+        return {"kind": "bundle", "bundle": str(self.bundle_dir), "family": self.meta.family,
+                "head": self.meta.head.type, "tracker_overrides": dict(self.overrides),
+                "tracker": dict(self.meta.tracker)}

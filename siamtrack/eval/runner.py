@@ -15,7 +15,6 @@ supervised protocol is a second pass over the frames and runs only when
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Mapping, Protocol
 
@@ -28,6 +27,7 @@ from siamtrack.eval.metrics import (AggregateMetrics, Got10kMetrics, Got10kSeque
                                     aggregate, aggregate_by_attribute, aggregate_got10k, evaluate_got10k_sequence,
                                     evaluate_sequence)
 from siamtrack.eval.vot import VotBenchmark, VotSettings, run_vot_sequence, score_vot
+from siamtrack.runtime.loop import run_tracker
 
 __all__ = ["Tracker", "RunResult", "BenchmarkResult", "run_sequence", "run_benchmark", "evaluate_trackers"]
 
@@ -90,14 +90,12 @@ class BenchmarkResult:
     got10k_sequences: list[Got10kSequenceMetrics] = field(default_factory=list)
 
 
-def _timed(fn: Callable, *args):
-    start = time.perf_counter()
-    out = fn(*args)
-    return out, time.perf_counter() - start
-
-
 def run_sequence(tracker: Tracker, seq: Sequence) -> RunResult:
     """Initialise ``tracker`` on frame 0 with the ground truth and track to the end.
+
+    Runs :func:`siamtrack.runtime.loop.run_tracker`: frames are read outside
+    the clock (disk I/O is not the tracker's cost), ``init`` and every
+    ``update`` are timed.
 
     Args:
         tracker: A fresh tracker.
@@ -109,24 +107,15 @@ def run_sequence(tracker: Tracker, seq: Sequence) -> RunResult:
     Raises:
         ValueError: if the tracker returns something that is not a ``[4]`` box.
     """
-    num = len(seq)
-    boxes = np.empty((num, 4), dtype=np.float64)
-    scores = np.full(num, np.nan)
-    boxes[0] = seq.boxes[0]
-    first = seq.frame(0)
-    _, seconds = _timed(tracker.init, first, seq.boxes[0].copy())
-    for i in range(1, num):
-        frame = seq.frame(i)  # read before starting the clock: disk I/O is not the tracker's cost
-        (box, score), dt = _timed(tracker.update, frame)
-        seconds += dt
-        box = np.asarray(box, dtype=np.float64).reshape(-1)
-        if box.shape != (4,):
-            raise ValueError(f"sequence {seq.name!r} frame {i}: tracker returned a box of shape {box.shape}")
-        boxes[i] = box
-        scores[i] = float(score)
-    fps = num / seconds if seconds > 0 else float("inf")
-    return RunResult(boxes=boxes, scores=scores, seconds=seconds, fps=fps,
-                     image_size=(int(first.shape[1]), int(first.shape[0])))
+    sizes: list[tuple[int, int]] = []
+
+    def note_size(index: int, frame: np.ndarray, box: np.ndarray, score: float) -> None:
+        if index == 0:
+            sizes.append((int(frame.shape[1]), int(frame.shape[0])))
+
+    run = run_tracker(tracker, (seq.frame(i) for i in range(len(seq))), seq.boxes[0], note_size,
+                      where=f"sequence {seq.name!r} ", partial_on_error=False)
+    return RunResult(boxes=run.boxes, scores=run.scores, seconds=run.seconds, fps=run.fps, image_size=sizes[0])
 
 
 def run_benchmark(make_tracker: Callable[[], Tracker], sequences: Iterable[Sequence],

@@ -78,7 +78,6 @@ estimate, around its mode), which is what short synthetic clips need.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import asdict, dataclass, field
 from typing import Iterable, Literal, Sequence as Seq
 
@@ -87,6 +86,7 @@ import numpy as np
 from siamtrack.data.sequence import Sequence
 from siamtrack.eval.metrics import target_present
 from siamtrack.geometry import iou_xywh
+from siamtrack.runtime.loop import run_tracker
 
 __all__ = [
     "SKIPPED", "INITIALISED", "FAILED", "TRACKED",
@@ -367,31 +367,33 @@ def run_vot_sequence(tracker, seq: Sequence, settings: VotSettings = VotSettings
     seconds = 0.0
     start: int | None = 0
     while start is not None:
-        frame = seq.frame(start)
-        t0 = time.perf_counter()
-        tracker.init(frame, gt[start].copy())
-        seconds += time.perf_counter() - t0
-        states[start], boxes[start] = INITIALISED, gt[start]
-        failed_at = None
-        for t in range(start + 1, num):
-            frame = seq.frame(t)
-            t0 = time.perf_counter()
-            box, _score = tracker.update(frame)
-            seconds += time.perf_counter() - t0
-            box = np.asarray(box, dtype=np.float64).reshape(-1)
-            if box.shape != (4,) or not np.isfinite(box).all():
+        failed_at: list[int] = []
+
+        def judge(t: int, frame: np.ndarray, box: np.ndarray, score: float) -> bool:
+            """Record frame ``t`` of the fragment; ``True`` (stop) at a failure."""
+            if t == start:
+                states[t], boxes[t] = INITIALISED, gt[t]
+                return False
+            if not np.isfinite(box).all():
                 raise ValueError(f"sequence {seq.name!r} frame {t}: tracker returned {box.tolist()}")
             boxes[t] = box
             if present[t]:
                 fail_ov, ov = _frame_overlaps(box, gt[t], settings.overlap, (frame.shape[1], frame.shape[0]))
                 if not fail_ov > settings.failure_overlap:  # "not >": a NaN overlap (pysot) fails, as there
-                    states[t], overlaps[t], failed_at = FAILED, 0.0, t
-                    break
+                    states[t], overlaps[t] = FAILED, 0.0
+                    failed_at.append(t)
+                    return True
                 overlaps[t] = ov
             states[t] = TRACKED
-        if failed_at is None or failed_at + settings.skip >= num:
+            return False
+
+        # One fragment: (re)initialise at `start`, track until a failure stops it or the sequence ends.
+        fragment = run_tracker(tracker, (seq.frame(t) for t in range(start, num)), gt[start], judge, start=start,
+                               where=f"sequence {seq.name!r} ", partial_on_error=False)
+        seconds += fragment.seconds
+        if not failed_at or failed_at[0] + settings.skip >= num:
             break
-        start = _next_present(present, failed_at + settings.skip)
+        start = _next_present(present, failed_at[0] + settings.skip)
     return VotRun(name=seq.name, states=states, overlaps=overlaps, boxes=boxes,
                   attributes=tuple(seq.attributes), seconds=seconds)
 

@@ -9,7 +9,6 @@ model code.
 
 from __future__ import annotations
 
-import json
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +23,7 @@ import siamtrack
 from siamtrack.export.parity import ParityReport, as_tuple, check_parity
 from siamtrack.export.staging import staged_bundle
 from siamtrack.export.torch_backend import torch_tracker
-from siamtrack.runtime.bundle import BUNDLE_FILE, FORMAT_VERSION, BundleError, sha256_file
+from siamtrack.runtime.bundle import FORMAT_VERSION, BundleError, BundleMeta, FileEntry, sha256_file
 
 DEFAULT_OPSET = 17
 
@@ -178,7 +177,10 @@ def _export_graph(module: nn.Module, args: tuple, path: Path, input_names: list[
 
 
 def build_meta(model: nn.Module, spec: ExportSpec, sig: GraphSignature) -> dict[str, Any]:
-    """The ``bundle.json`` content, minus file hashes (shapes found by running the model once)."""
+    """The ``bundle.json`` content, minus file hashes (shapes found by running the model once).
+
+    :func:`check_runtime_meta` turns it into the typed :class:`~siamtrack.runtime.bundle.BundleMeta`.
+    """
     z = torch.zeros(1, 3, spec.exemplar_size, spec.exemplar_size)
     x = torch.zeros(1, 3, spec.search_size, spec.search_size)
     with torch.no_grad():
@@ -215,24 +217,34 @@ def build_meta(model: nn.Module, spec: ExportSpec, sig: GraphSignature) -> dict[
     }
 
 
-def check_runtime_meta(model: nn.Module, meta: dict[str, Any]) -> None:
-    """Build the runtime's tracker for ``meta`` (on the torch model): its own parameter checks, nothing copied.
+def check_runtime_meta(model: nn.Module, meta: dict[str, Any]) -> BundleMeta:
+    """Validate ``meta`` as the runtime validates a bundle at load, and build its tracker (on the torch model).
+
+    The runtime's own code decides (:meth:`BundleMeta.from_dict
+    <siamtrack.runtime.bundle.BundleMeta.from_dict>` and the tracker of the
+    head type), nothing is copied; only the file hashes, which do not exist
+    yet, are left out.
+
+    Returns:
+        The typed metadata (``files`` still empty).
 
     Raises:
         siamtrack.runtime.BundleError: for a value the runtime would refuse at
-            load, e.g. ``tracker.window_influence=2`` (named).
+            load, e.g. ``tracker.window_influence=2`` (named), or a head type it has no tracker for.
     """
     try:
-        torch_tracker(model, meta)
+        typed = BundleMeta.from_dict(meta, require_files=False)
+        torch_tracker(model, typed)
     except BundleError as exc:
         raise BundleError(f"the runtime would refuse this bundle ({exc}); fix the tracker setting (e.g. the "
                           "+tracker.* override) and export again") from exc
+    return typed
 
 
 def export_bundle(model: nn.Module, spec: ExportSpec, output: str | Path,
                   real_pair: tuple[np.ndarray, np.ndarray] | None = None,
                   source: dict[str, Any] | None = None,
-                  finish: Callable[[Path], dict[str, Any]] | None = None) -> tuple[dict[str, Any], ParityReport]:
+                  finish: Callable[[Path], BundleMeta] | None = None) -> tuple[BundleMeta, ParityReport]:
     """Export ``model`` as a bundle folder and verify it against PyTorch.
 
     Nothing is written before the bundle's tracker settings pass the runtime's
@@ -248,15 +260,15 @@ def export_bundle(model: nn.Module, spec: ExportSpec, output: str | Path,
         output: Bundle folder (created; its bundle files are replaced on success).
         real_pair: Optional ``(exemplar [1,3,Z,Z], search [1,3,S,S])`` float32
             inputs from real data, checked besides random inputs.
-        source: Optional provenance recorded as ``meta["source"]`` (the
+        source: Optional provenance recorded as the bundle's ``source`` (the
             checkpoint path and hash; ``siamtrack-bench runtime checkpoint=...``
             compares a given checkpoint with the recorded hash).
         finish: Optional further step on the checked bundle in the staging
-            folder, e.g. int8 quantization: ``finish(folder) -> new bundle.json
-            content``; it must pass too before anything is published.
+            folder, e.g. int8 quantization: ``finish(folder) -> its new
+            metadata``; it must pass too before anything is published.
 
     Returns:
-        ``(metadata written to bundle.json, parity report)``.
+        ``(metadata written to bundle.json, parity report)``; ``meta.to_dict()`` is the file's content.
 
     Raises:
         BundleError: for tracker settings the runtime would refuse (nothing written).
@@ -266,19 +278,22 @@ def export_bundle(model: nn.Module, spec: ExportSpec, output: str | Path,
     """
     model = model.eval().to("cpu", memory_format=torch.contiguous_format)
     sig = signature_for(model, spec)
-    meta = build_meta(model, spec, sig)
-    check_runtime_meta(model, meta)
+    meta = check_runtime_meta(model, build_meta(model, spec, sig))
     with staged_bundle(output) as stage:
-        report = _write_checked(model, spec, sig, meta, stage, real_pair, source)
+        meta, report = _write_checked(model, spec, sig, meta, stage, real_pair, source)
         if finish is not None:
             meta = finish(stage)
     return meta, report
 
 
-def _write_checked(model: nn.Module, spec: ExportSpec, sig: GraphSignature, meta: dict[str, Any], out: Path,
+def _write_checked(model: nn.Module, spec: ExportSpec, sig: GraphSignature, meta: BundleMeta, out: Path,
                    real_pair: tuple[np.ndarray, np.ndarray] | None,
-                   source: dict[str, Any] | None) -> ParityReport:
-    """Graphs, parity check and ``bundle.json`` (last) into the staging folder ``out``; fills ``meta``."""
+                   source: dict[str, Any] | None) -> tuple[BundleMeta, ParityReport]:
+    """Graphs, parity check and ``bundle.json`` (last) into the staging folder ``out``.
+
+    Returns:
+        ``(meta with the files and source recorded, parity report)``.
+    """
     z = torch.zeros(1, 3, spec.exemplar_size, spec.exemplar_size)
     x = torch.zeros(3, 3, spec.search_size, spec.search_size)
     with torch.no_grad():
@@ -289,9 +304,7 @@ def _write_checked(model: nn.Module, spec: ExportSpec, sig: GraphSignature, meta
     _export_graph(_SearchGraph(model), (x, *kernels), out / "search.onnx", ["search", *sig.template_outputs],
                   sig.search_outputs, dynamic, spec.opset)
     report = check_parity(model, out, meta, spec.tolerance, real_pair)
-    meta["files"] = {name: {"path": f"{name}.onnx", "sha256": sha256_file(out / f"{name}.onnx")}
-                     for name in ("template", "search")}
-    if source:
-        meta["source"] = dict(source)
-    (out / BUNDLE_FILE).write_text(json.dumps(meta, indent=2) + "\n")
-    return report
+    files = {name: FileEntry(f"{name}.onnx", sha256_file(out / f"{name}.onnx")) for name in ("template", "search")}
+    meta = meta.replace(files=files, source=dict(source)) if source else meta.replace(files=files)
+    meta.write(out)
+    return meta, report

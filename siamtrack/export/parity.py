@@ -10,6 +10,8 @@ import onnxruntime as ort
 import torch
 from torch import nn
 
+from siamtrack.runtime.bundle import BundleMeta
+
 
 class ParityError(RuntimeError):
     """Exported graphs disagree with the PyTorch model beyond the tolerance."""
@@ -61,7 +63,7 @@ def _compare(name: str, ref: np.ndarray, got: np.ndarray) -> ParityCase:
     return ParityCase(name, diff, diff / scale)
 
 
-def check_parity(model: nn.Module, bundle_dir: str | Path, meta: dict, tolerance: float = 1e-4,
+def check_parity(model: nn.Module, bundle_dir: str | Path, meta: BundleMeta, tolerance: float = 1e-4,
                  real_pair: tuple[np.ndarray, np.ndarray] | None = None, seed: int = 0) -> ParityReport:
     """Compare onnxruntime and PyTorch on random inputs and on a real pair, for N = 1 and 3.
 
@@ -77,9 +79,8 @@ def check_parity(model: nn.Module, bundle_dir: str | Path, meta: dict, tolerance
     bundle_dir = Path(bundle_dir)
     tpl = ort.InferenceSession(str(bundle_dir / "template.onnx"), providers=["CPUExecutionProvider"])
     sea = ort.InferenceSession(str(bundle_dir / "search.onnx"), providers=["CPUExecutionProvider"])
-    z_size = meta["geometry"]["exemplar_size"]
-    s_size = meta["geometry"]["search_size"]
-    lo, hi = meta["input"].get("range", [0, 255])
+    z_size, s_size = meta.geometry.exemplar_size, meta.geometry.search_size
+    lo, hi = meta.input.value_range
     rng = np.random.default_rng(seed)
 
     def rand(n: int, size: int) -> np.ndarray:
@@ -89,8 +90,8 @@ def check_parity(model: nn.Module, bundle_dir: str | Path, meta: dict, tolerance
     if real_pair is not None:
         z, x = (np.ascontiguousarray(a, dtype=np.float32) for a in real_pair)
         inputs.append(("synthetic pair", z, np.concatenate([x, rand(2, s_size)])))
-    template_names = [o["name"] for o in meta["graphs"]["template"]["outputs"]]
-    search_names = [o["name"] for o in meta["graphs"]["search"]["outputs"]]
+    template_names = meta.graphs.template.output_names()
+    search_names = meta.graphs.search.output_names()
     report = ParityReport(tolerance)
     model = model.eval()
     for name, z, x in inputs:

@@ -22,7 +22,6 @@ when the correlation drops below ``min_correlation``.
 
 from __future__ import annotations
 
-import json
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -35,7 +34,7 @@ from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantTy
 from onnxruntime.quantization.shape_inference import quant_pre_process
 
 from siamtrack.data.synthetic import PairConfig, render_pair
-from siamtrack.runtime.bundle import BUNDLE_FILE, load_bundle_meta, sha256_file
+from siamtrack.runtime.bundle import BUNDLE_FILE, BundleMeta, FileEntry, load_bundle_meta, sha256_file
 from siamtrack.runtime.preprocess import InputTransform
 
 __all__ = ["QuantizeConfig", "QuantizationError", "quantize_bundle", "calibration_pairs"]
@@ -71,15 +70,15 @@ class QuantizeConfig:
     min_correlation: float = 0.98
 
 
-def calibration_pairs(meta: dict, count: int, seed: int, shift: float, start: int = 0) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+def calibration_pairs(meta: BundleMeta, count: int, seed: int, shift: float, start: int = 0) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """Yield ``count`` generator pairs as graph inputs ``([1,3,Z,Z], [1,3,S,S])`` float32.
 
     Pixels go through the runtime's own :class:`~siamtrack.runtime.preprocess.InputTransform`.
     """
-    geometry = meta["geometry"]
-    cfg = PairConfig(exemplar_size=int(geometry["exemplar_size"]), search_size=int(geometry["search_size"]),
-                     context=float(geometry.get("context", 0.5)), shift=shift, negative_prob=0.0)
-    transform = InputTransform(meta.get("input", {}))
+    geometry = meta.geometry
+    cfg = PairConfig(exemplar_size=int(geometry.exemplar_size), search_size=int(geometry.search_size),
+                     context=float(geometry.context), shift=shift, negative_prob=0.0)
+    transform = InputTransform(meta.input)
 
     def to_input(image: np.ndarray) -> np.ndarray:
         return transform(image)[None]
@@ -105,7 +104,7 @@ def _session(path: Path) -> ort.InferenceSession:
     return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
 
 
-def _feeds(meta: dict, template: ort.InferenceSession, pairs) -> tuple[list[dict], list[dict]]:
+def _feeds(meta: BundleMeta, template: ort.InferenceSession, pairs) -> tuple[list[dict], list[dict]]:
     """Template and search graph feeds for ``pairs`` (kernels from the fp32 template graph)."""
     names = [o.name for o in template.get_outputs()]
     t_feeds, s_feeds = [], []
@@ -148,7 +147,7 @@ def _agreement(fp32: Path, int8: Path, s_feeds_fp32: list[dict], t_feeds: list[d
             "pairs": len(corr)}
 
 
-def quantize_bundle(bundle: str | Path, output: str | Path, cfg: QuantizeConfig | None = None) -> dict:
+def quantize_bundle(bundle: str | Path, output: str | Path, cfg: QuantizeConfig | None = None) -> BundleMeta:
     """Write an int8 copy of the fp32 bundle ``bundle`` into ``output``.
 
     Args:
@@ -157,7 +156,7 @@ def quantize_bundle(bundle: str | Path, output: str | Path, cfg: QuantizeConfig 
         cfg: Calibration and checking settings.
 
     Returns:
-        The new ``bundle.json`` content.
+        The new bundle's metadata (``.to_dict()`` is its ``bundle.json``).
 
     Raises:
         QuantizationError: when the int8 responses correlate with the fp32
@@ -167,15 +166,15 @@ def quantize_bundle(bundle: str | Path, output: str | Path, cfg: QuantizeConfig 
     cfg = cfg or QuantizeConfig()
     src, out = Path(bundle), Path(output)
     meta = load_bundle_meta(src)
-    if meta.get("precision", "fp32") != "fp32":
-        raise ValueError(f"{src}: can only quantize an fp32 bundle, this one is {meta['precision']!r}")
-    main_output = meta["graphs"]["search"]["outputs"][0]["name"]
+    if meta.precision_label != "fp32":
+        raise ValueError(f"{src}: can only quantize an fp32 bundle, this one is {meta.precision!r}")
+    main_output = meta.graphs.search.outputs[0].name
     with tempfile.TemporaryDirectory(prefix="siamtrack_quant_") as tmp:
         work = Path(tmp)
         fp32 = work / "fp32"
         fp32.mkdir()
         for name in ("template", "search"):
-            shutil.copy(src / meta["files"][name]["path"], fp32 / f"{name}.onnx")
+            shutil.copy(src / meta.files[name].path, fp32 / f"{name}.onnx")
         template = _session(fp32 / "template.onnx")
         t_cal, s_cal = _feeds(meta, template, calibration_pairs(meta, cfg.calibration_pairs, cfg.seed, cfg.shift))
         t_chk, s_chk = _feeds(meta, template, calibration_pairs(meta, cfg.check_pairs, cfg.seed, cfg.shift,
@@ -194,15 +193,14 @@ def quantize_bundle(bundle: str | Path, output: str | Path, cfg: QuantizeConfig 
         (out / BUNDLE_FILE).unlink(missing_ok=True)  # never leave metadata pointing at unchecked graphs
         for name in ("template", "search"):
             shutil.copy(int8 / f"{name}.onnx", out / f"{name}.onnx")
-    new_meta = dict(meta)
-    new_meta["precision"] = "int8"
-    new_meta["files"] = {name: {"path": f"{name}.onnx", "sha256": sha256_file(out / f"{name}.onnx")}
-                         for name in ("template", "search")}
-    new_meta["quantization"] = {
-        "format": "QDQ", "activations": "uint8", "weights": "int8",
-        "per_channel": cfg.per_channel, "reduce_range": cfg.reduce_range, "calibration": "minmax",
-        "calibration_pairs": cfg.calibration_pairs, "seed": cfg.seed, "shift": cfg.shift,
-        "fp32_agreement": agreement,
-    }
-    (out / BUNDLE_FILE).write_text(json.dumps(new_meta, indent=2) + "\n")
+    new_meta = meta.replace(
+        precision="int8",
+        files={name: FileEntry(f"{name}.onnx", sha256_file(out / f"{name}.onnx")) for name in ("template", "search")},
+        quantization={
+            "format": "QDQ", "activations": "uint8", "weights": "int8",
+            "per_channel": cfg.per_channel, "reduce_range": cfg.reduce_range, "calibration": "minmax",
+            "calibration_pairs": cfg.calibration_pairs, "seed": cfg.seed, "shift": cfg.shift,
+            "fp32_agreement": agreement,
+        })
+    new_meta.write(out)
     return new_meta

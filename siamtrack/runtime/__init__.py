@@ -12,6 +12,17 @@ Typical use::
     for frame in frames:
         box, score = tracker.update(frame)
 
+or, with the one tracking loop (:func:`run_tracker`: per-frame callback,
+early stop, timing, partial results when a frame fails)::
+
+    run = run_tracker(load_tracker("exported/siamfc_alexnet"), frames, (x, y, w, h))
+    run.boxes, run.scores, run.fps
+
+``bundle.json`` is read as a typed, validated :class:`BundleMeta`
+(:func:`load_bundle_meta`); ``load_tracker(..., backend="torch", model=net)``
+runs the same tracker on a PyTorch model (the backend registry,
+:mod:`siamtrack.runtime.backends`, imports torch only then).
+
 Several targets at once (one tracker and Kalman filter each, see
 :mod:`siamtrack.runtime.multi`) and pan/tilt follow control
 (:mod:`siamtrack.runtime.follow`)::
@@ -27,22 +38,24 @@ Several targets at once (one tracker and Kalman filter each, see
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import Sequence
-
-from siamtrack.runtime.backend import Backend, OrtBackend
-from siamtrack.runtime.bundle import FORMAT_VERSION, BundleError, load_bundle_meta, sha256_file
+from siamtrack.runtime.backends import Backend, backend_names, create_backend, register_backend
+from siamtrack.runtime.backends.onnxruntime import OrtBackend
+from siamtrack.runtime.bundle import FORMAT_VERSION, BundleError, BundleMeta, load_bundle_meta, sha256_file
 from siamtrack.runtime.follow import PanTiltFollower, PIController
 from siamtrack.runtime.frames import validate_frame
+from siamtrack.runtime.loop import TrackingAborted, TrackRun, run_tracker
 from siamtrack.runtime.median_flow import MedianFlow
 from siamtrack.runtime.multi import MultiTargetConfig, MultiTargetController
-from siamtrack.runtime.registry import TRACKERS, Tracker, register_tracker, tracker_from_backend
+from siamtrack.runtime.registry import (TRACKERS, Tracker, load_tracker, register_tracker, tracker_factory,
+                                        tracker_from_backend)
 from siamtrack.runtime.siamfc import ScoreMapTracker
+from siamtrack.runtime.siamrpn import SiamRPNTracker
 
 __all__ = [
     "FORMAT_VERSION",
     "Backend",
     "BundleError",
+    "BundleMeta",
     "MedianFlow",
     "MultiTargetConfig",
     "MultiTargetController",
@@ -50,31 +63,20 @@ __all__ = [
     "PIController",
     "PanTiltFollower",
     "ScoreMapTracker",
+    "SiamRPNTracker",
     "TRACKERS",
+    "TrackRun",
     "Tracker",
+    "TrackingAborted",
+    "backend_names",
+    "create_backend",
     "load_bundle_meta",
     "load_tracker",
+    "register_backend",
     "register_tracker",
+    "run_tracker",
     "sha256_file",
+    "tracker_factory",
     "tracker_from_backend",
     "validate_frame",
 ]
-
-
-def load_tracker(bundle_dir: str | Path, providers: Sequence[str] | None = None,
-                 threads: int | None = None) -> Tracker:
-    """Verify a bundle and build its tracker on onnxruntime.
-
-    Args:
-        bundle_dir: Folder with ``bundle.json`` and the ONNX files.
-        providers: onnxruntime execution providers (default CPU).
-        threads: ``intra_op_num_threads`` (``None``: onnxruntime's default).
-
-    Returns:
-        A tracker with ``init(frame, box)`` and ``update(frame) -> (box, score)``.
-
-    Raises:
-        BundleError: if the bundle fails verification or its head type is unknown.
-    """
-    meta = load_bundle_meta(bundle_dir)
-    return tracker_from_backend(OrtBackend(bundle_dir, meta, providers=providers, threads=threads), meta)

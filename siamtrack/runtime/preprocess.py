@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+from typing import Any, Mapping
+
 import cv2
 import numpy as np
 
-from siamtrack.runtime.bundle import BundleError
+from siamtrack.runtime.bundle import InputSpec
 
 __all__ = ["InputTransform", "mean_colour"]
 
@@ -29,27 +31,21 @@ class InputTransform:
     one multiply-add per channel.
 
     Args:
-        spec: ``meta["input"]``: ``layout`` ("NCHW"), ``colour_order`` ("BGR" or
-            "RGB"), ``range``, ``mean``, ``std``.
+        spec: The bundle's :class:`~siamtrack.runtime.bundle.InputSpec`
+            (``layout`` "NCHW", ``colour_order`` "BGR" or "RGB", ``range``,
+            ``mean``, ``std``), or the ``input`` block as a mapping, validated
+            by :meth:`InputSpec.from_dict <siamtrack.runtime.bundle.InputSpec.from_dict>`.
 
     Raises:
         BundleError: for another layout or colour order, or malformed mean/std/range.
     """
 
-    def __init__(self, spec: dict) -> None:
-        layout = spec.get("layout", "NCHW")
-        if layout != "NCHW":
-            raise BundleError(f"input.layout {layout!r} is not supported (only 'NCHW')")
-        order = str(spec.get("colour_order", "BGR")).upper()
-        if order not in ("BGR", "RGB"):
-            raise BundleError(f"input.colour_order must be 'BGR' or 'RGB', got {order!r}")
-        self.rgb = order == "RGB"
-        lo, hi = (float(v) for v in spec.get("range", (0.0, 255.0)))
-        mean = np.asarray(spec.get("mean", (0.0, 0.0, 0.0)), dtype=np.float64).reshape(-1)
-        std = np.asarray(spec.get("std", (1.0, 1.0, 1.0)), dtype=np.float64).reshape(-1)
-        if mean.shape != (3,) or std.shape != (3,) or np.any(std <= 0) or not hi > lo:
-            raise BundleError(f"input block needs 3 means, 3 positive stds and range lo < hi; "
-                              f"got mean={mean.tolist()} std={std.tolist()} range={[lo, hi]}")
+    def __init__(self, spec: InputSpec | Mapping[str, Any]) -> None:
+        if not isinstance(spec, InputSpec):
+            spec = InputSpec.from_dict(spec)
+        self.rgb = spec.rgb
+        lo, hi = spec.value_range
+        mean, std = spec.normalisation
         # v -> (lo + v·(hi-lo)/255 - mean) / std  ==  v·gain + bias
         gain = (hi - lo) / 255.0 / std
         bias = (lo - mean) / std

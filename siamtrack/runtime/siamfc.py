@@ -31,9 +31,10 @@ cannot sit on the geometric centre (a centred symmetric peak ties at 135/136
 and resolves a quarter crop pixel up-left).
 
 Beyond ``init``/``update``, the tracker offers the optional steering methods
-of :mod:`siamtrack.runtime.steering`: :meth:`ScoreMapTracker.set_search_center`
-(search elsewhere next frame) and :meth:`ScoreMapTracker.update_template`
-(blend a new appearance into the template), used by the multi-target controller.
+of :mod:`siamtrack.runtime.steering`: ``set_search_center`` (search elsewhere
+next frame) and ``update_template`` (blend a new appearance into the
+template), used by the multi-target controller. Those, the template and the
+frame checks come from :class:`~siamtrack.runtime.siamese.SiameseTracker`.
 
 Boxes are ``(x, y, w, h)`` in the continuous coordinates of
 :mod:`siamtrack.geometry` (0-based, no +1).
@@ -46,13 +47,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from siamtrack.geometry import box_center, context_sizes, crop_square
-from siamtrack.runtime.backend import Backend
-from siamtrack.runtime.bundle import (BundleError, check_output_shape, get_bool, get_float, get_int, get_str,
-                                      require)
-from siamtrack.runtime.frames import check_same_size, validate_frame, validate_init
-from siamtrack.runtime.preprocess import InputTransform, mean_colour
-from siamtrack.runtime.steering import TemplateBlending, as_pair
+from typing import Any, Mapping
+
+from siamtrack.geometry import context_sizes, crop_square
+from siamtrack.runtime.backends import Backend
+from siamtrack.runtime.bundle import BundleError, BundleMeta, check_output_shape, get_bool, get_float, get_int, get_str
+from siamtrack.runtime.preprocess import mean_colour
+from siamtrack.runtime.siamese import SiameseParams, SiameseTracker
 
 __all__ = ["ScoreMapParams", "ScoreMapTracker", "hann_window", "peak_to_displacement", "find_peak"]
 
@@ -61,7 +62,7 @@ _EPS = 1e-12
 
 
 @dataclass(frozen=True)
-class ScoreMapParams:
+class ScoreMapParams(SiameseParams):
     """Geometry and hyper-parameters of score-map tracking, read from a bundle.
 
     Attributes mirror ``meta["geometry"]``, ``meta["head"]`` and ``meta["tracker"]``.
@@ -70,11 +71,6 @@ class ScoreMapParams:
     peak of the upsampled map with a 3-point parabola per axis.
     """
 
-    exemplar_size: int
-    search_size: int
-    total_stride: int
-    response_size: int
-    context: float
     response_output: str
     scale_num: int
     scale_step: float
@@ -87,8 +83,8 @@ class ScoreMapParams:
     subpixel: bool = False
 
     @classmethod
-    def from_meta(cls, meta: dict, where: str = "bundle.json") -> "ScoreMapParams":
-        """Read the parameters, strictly typed and range-checked (also what ``siamtrack-export`` checks).
+    def from_meta(cls, meta: Mapping[str, Any], where: str = "bundle.json") -> "ScoreMapParams":
+        """Read the parameters, strictly typed and range-checked (run once when a bundle is loaded or exported).
 
         Integers must be JSON integers, floats finite JSON numbers, ``subpixel``
         a JSON boolean; ``scale_num`` odd (the central scale is the unpenalised
@@ -99,15 +95,9 @@ class ScoreMapParams:
         Raises:
             BundleError: naming the key, for a missing key, a wrong type or an out-of-range value.
         """
-        tracker = require(meta, "tracker", where)
-        if not isinstance(tracker, dict):
-            raise BundleError(f"{where}: tracker must be a mapping, got {type(tracker).__name__}")
+        geometry, _ = cls._common(meta, where)
         params = cls(
-            exemplar_size=get_int(meta, "geometry.exemplar_size", where, minimum=1),
-            search_size=get_int(meta, "geometry.search_size", where, minimum=1),
-            total_stride=get_int(meta, "geometry.total_stride", where, minimum=1),
-            response_size=get_int(meta, "geometry.response_size", where, minimum=1),
-            context=get_float(meta, "geometry.context", where, low=0.0, low_open=True),
+            **geometry,
             response_output=get_str(meta, "head.response_output", where),
             scale_num=get_int(meta, "tracker.scale_num", where, minimum=1),
             scale_step=get_float(meta, "tracker.scale_step", where, low=0.0, low_open=True),
@@ -181,23 +171,26 @@ def peak_to_displacement(peak_rc: np.ndarray, upsampled_size: int, total_stride:
     return d_rc[::-1].copy()
 
 
-class ScoreMapTracker(TemplateBlending):
+class ScoreMapTracker(SiameseTracker):
     """SiamFC-style tracker for any backend whose search graph returns a score map.
 
     Args:
-        backend: Any object with the :class:`~siamtrack.runtime.backend.Backend`
+        backend: Any object with the :class:`~siamtrack.runtime.backends.Backend`
             interface (onnxruntime or the torch adapter).
-        meta: Bundle metadata (``input``, ``geometry``, ``head``, ``tracker`` blocks).
+        meta: The bundle's :class:`~siamtrack.runtime.bundle.BundleMeta` (or its
+            blocks as a mapping, see :class:`~siamtrack.runtime.siamese.SiameseTracker`).
 
     Raises:
         BundleError: if the metadata lacks a needed key or holds a bad value.
     """
 
-    def __init__(self, backend: Backend, meta: dict) -> None:
-        self.backend = backend
-        self.params = p = ScoreMapParams.from_meta(meta)
-        self.transform = InputTransform(require(meta, "input"))
-        n, z, s = p.scale_num, p.exemplar_size, p.search_size
+    params_type = ScoreMapParams
+    params: ScoreMapParams
+
+    def __init__(self, backend: Backend, meta: BundleMeta | Mapping[str, Any]) -> None:
+        super().__init__(backend, meta)
+        p = self.params
+        n, s = p.scale_num, p.search_size
         self.scale_factors = p.scale_step ** (np.arange(n) - (n - 1) / 2.0)
         # Only the scale(s) with factor 1 escape the penalty (the central one for odd N).
         self._penalties = np.where(np.isclose(self.scale_factors, 1.0), 1.0,
@@ -206,14 +199,9 @@ class ScoreMapTracker(TemplateBlending):
         self.window = hann_window(self.upsampled_size)
         self._weighted_window = (p.window_influence * self.window).astype(np.float32)
         # Preallocated per-frame buffers: crops are written in place by cv2.warpAffine.
-        self._exemplar_crop = np.empty((z, z, 3), np.uint8)
-        self._exemplar = np.empty((1, 3, z, z), np.float32)
         self._crops = np.empty((n, s, s, 3), np.uint8)
         self._search = np.empty((n, 3, s, s), np.float32)
         self._upsampled = np.empty((n, self.upsampled_size, self.upsampled_size), np.float32)
-        self._template_outputs: dict[str, np.ndarray] | None = None
-        self._frame_size: tuple[int, int] | None = None  # (H, W) of the init frame
-        self._center = np.zeros(2)
         self._base_size = np.ones(2)
         self._base_s_x = 1.0
         self._scale = 1.0
@@ -230,68 +218,17 @@ class ScoreMapTracker(TemplateBlending):
         """Current search-crop side ``s_x`` in image pixels (central scale)."""
         return self._base_s_x * self._scale
 
-    # ------------------------------------------------------------------- init
-    def init(self, frame: np.ndarray, box) -> None:
-        """Start tracking the target in ``box`` of ``frame``.
-
-        Args:
-            frame: ``[H, W, 3]`` uint8 BGR (grey accepted, see
-                :func:`~siamtrack.runtime.frames.validate_frame`).
-            box: ``(x, y, w, h)`` in image pixels; may extend past the border
-                but must overlap the frame.
-
-        Raises:
-            ValueError: for a bad frame, a box with non-positive size or
-                non-finite values, or a box wholly outside the frame.
-        """
-        frame, box = validate_init(frame, box)
-        w, h = box[2:]
+    def _start(self, box: np.ndarray) -> None:
         p = self.params
-        self._center = box_center(box)
         self._base_size = box[2:].copy()
         self._scale = 1.0
-        _, self._base_s_x = context_sizes(w, h, p.context, p.exemplar_size, p.search_size)
-        self._template_outputs = self._template(frame, box)
-        self._frame_size = frame.shape[:2]
+        _, self._base_s_x = context_sizes(box[2], box[3], p.context, p.exemplar_size, p.search_size)
 
-    def _template(self, frame: np.ndarray, box: np.ndarray) -> dict[str, np.ndarray]:
-        """Template-graph outputs for the exemplar crop around ``box`` of a validated frame."""
-        p = self.params
-        s_z, _ = context_sizes(box[2], box[3], p.context, p.exemplar_size, p.search_size)
-        crop_square(frame, tuple(box_center(box)), s_z, p.exemplar_size, mean_colour(frame),
-                    out=self._exemplar_crop)
-        self.transform(self._exemplar_crop, out=self._exemplar[0])
-        # Keep our own copies: the exemplar buffer is reused at the next call, and a
-        # backend may hand back views of its own buffers.
-        return {name: np.array(value) for name, value in self.backend.template(self._exemplar).items()}
-
-    # ------------------------------------------------------ steering (optional protocol)
-    def set_search_center(self, center, size=None) -> None:
-        """Make the next :meth:`update` search around ``center`` (and, optionally, at ``size``).
-
-        Part of the optional steering protocol of
-        :class:`~siamtrack.runtime.multi.MultiTargetController`: it moves the
-        search region to a motion model's prediction, or probes several
-        places while the target is lost. Only the search state changes, not
-        the template.
-
-        Args:
-            center: ``(cx, cy)`` image pixels.
-            size: Optional ``(w, h)``; the tracker keeps its initial aspect
-                ratio, so only the scale ``sqrt(w·h / (w0·h0))`` is taken,
-                clamped to ``[min_scale, max_scale]``.
-
-        Raises:
-            RuntimeError: if called before :meth:`init`.
-            ValueError: for a non-finite centre or a non-positive size.
-        """
-        if self._template_outputs is None:
-            raise RuntimeError("call init(frame, box) before set_search_center")
-        self._center = as_pair(center, "search centre")
-        if size is not None:
-            w, h = as_pair(size, "search size", positive=True)
-            scale = np.sqrt(w * h / float(np.prod(self._base_size)))
-            self._scale = float(np.clip(scale, self.params.min_scale, self.params.max_scale))
+    def _set_search_size(self, size: np.ndarray) -> None:
+        # The tracker keeps its initial aspect ratio, so only the scale sqrt(w·h / (w0·h0)) is
+        # taken, clamped to [min_scale, max_scale].
+        scale = np.sqrt(size[0] * size[1] / float(np.prod(self._base_size)))
+        self._scale = float(np.clip(scale, self.params.min_scale, self.params.max_scale))
 
     # ----------------------------------------------------------------- update
     def update(self, frame: np.ndarray) -> tuple[np.ndarray, float]:
@@ -313,10 +250,7 @@ class ScoreMapTracker(TemplateBlending):
             ValueError: for a bad frame, or one of another size than init's (both named).
             FloatingPointError: if the backend returns a non-finite response.
         """
-        if self._template_outputs is None:
-            raise RuntimeError("call init(frame, box) before update(frame)")
-        frame = validate_frame(frame)
-        check_same_size(frame, self._frame_size)
+        frame = self._next_frame(frame)
         p = self.params
         sides = self.search_side * self.scale_factors
         self._crop_search(frame, sides)
@@ -329,8 +263,7 @@ class ScoreMapTracker(TemplateBlending):
             shift = peak_to_displacement(peak, self.upsampled_size, p.total_stride, p.response_up)
             self._center += shift * sides[best] / p.search_size
             self._update_scale(self.scale_factors[best])
-        height, width = frame.shape[:2]
-        np.clip(self._center, 0.0, (width, height), out=self._center)
+        self._clamp_center(frame)
         return self.box, score
 
     def _crop_search(self, frame: np.ndarray, sides: np.ndarray) -> None:

@@ -30,7 +30,8 @@ Per frame (:meth:`SiamRPNTracker.track`):
 Optionally the same call returns the ``top_k`` best boxes by raw foreground
 probability after greedy NMS (``nms_iou``), for re-detection or alternatives.
 The optional steering methods of :mod:`siamtrack.runtime.steering`
-(:meth:`SiamRPNTracker.set_search_center`, :meth:`SiamRPNTracker.update_template`)
+(``set_search_center``, ``update_template``, from
+:class:`~siamtrack.runtime.siamese.SiameseTracker` like the template itself)
 let the multi-target controller place the search and refresh the template.
 
 Boxes are ``(x, y, w, h)`` in the continuous coordinates of
@@ -40,16 +41,16 @@ Boxes are ``(x, y, w, h)`` in the continuous coordinates of
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any, Mapping
 
 import numpy as np
 
-from siamtrack.geometry import box_center, context_sizes, crop_square, iou_xywh
-from siamtrack.runtime.backend import Backend
-from siamtrack.runtime.bundle import BundleError, check_output_shape, get_float, get_int, get_str, require
-from siamtrack.runtime.frames import check_same_size, validate_frame, validate_init
-from siamtrack.runtime.preprocess import InputTransform, mean_colour
-from siamtrack.runtime.steering import TemplateBlending, as_pair
+from siamtrack.geometry import context_sizes, crop_square, iou_xywh
+from siamtrack.runtime.backends import Backend
+from siamtrack.runtime.bundle import BundleError, BundleMeta, check_output_shape, get_float, get_int, get_str, require
+from siamtrack.runtime.preprocess import mean_colour
+from siamtrack.runtime.siamese import SiameseParams, SiameseTracker
 
 __all__ = ["RPNParams", "RPNResult", "SiamRPNTracker", "cosine_window", "decode_deltas", "fg_probability",
            "nms_xywh", "size_penalty"]
@@ -60,22 +61,19 @@ DELTA_CLIP = math.log(1000.0 / 16)
 
 
 @dataclass(frozen=True)
-class RPNParams:
-    """Geometry and hyper-parameters of SiamRPN tracking, read from a bundle.
+class RPNParams(SiameseParams):
+    """Geometry, anchors and hyper-parameters of SiamRPN tracking, read from a bundle.
 
     Attributes mirror ``meta["geometry"]``, ``meta["head"]``, ``meta["anchors"]``
-    and ``meta["tracker"]``; ``min_size`` (10 px), ``top_k`` (0) and ``nms_iou``
-    (0.5) are optional tracker keys.
+    and ``meta["tracker"]``; ``anchors`` is ``anchors.boxes`` as a
+    ``[k · R², 4]`` float64 array ``(cx, cy, w, h)``; ``min_size`` (10 px),
+    ``top_k`` (0) and ``nms_iou`` (0.5) are optional tracker keys.
     """
 
-    exemplar_size: int
-    search_size: int
-    total_stride: int
-    response_size: int
-    context: float
     cls_output: str
     loc_output: str
     num_anchors: int
+    anchors: np.ndarray = field(compare=False, repr=False)
     penalty_k: float
     window_influence: float
     lr: float
@@ -84,29 +82,26 @@ class RPNParams:
     nms_iou: float = 0.5
 
     @classmethod
-    def from_meta(cls, meta: dict, where: str = "bundle.json") -> "RPNParams":
-        """Read the parameters, strictly typed and range-checked (also what ``siamtrack-export`` checks).
+    def from_meta(cls, meta: Mapping[str, Any], where: str = "bundle.json") -> "RPNParams":
+        """Read the parameters, strictly typed and range-checked (run once when a bundle is loaded or exported).
 
         Integers must be JSON integers and floats finite JSON numbers;
         ``window_influence``, ``lr`` and ``nms_iou`` lie in ``[0, 1]``,
         ``penalty_k >= 0``, ``min_size > 0``, ``top_k >= 0``; the recorded
-        ``cls``/``loc`` outputs are ``[N, 2k, R, R]`` / ``[N, 4k, R, R]``.
+        ``cls``/``loc`` outputs are ``[N, 2k, R, R]`` / ``[N, 4k, R, R]``;
+        ``anchors.boxes`` holds ``k · R²`` finite boxes of positive size.
 
         Raises:
             BundleError: naming the key, for a missing key, a wrong type or an out-of-range value.
         """
-        tracker = require(meta, "tracker", where)
-        if not isinstance(tracker, dict):
-            raise BundleError(f"{where}: tracker must be a mapping, got {type(tracker).__name__}")
+        geometry, _ = cls._common(meta, where)
+        num_anchors = get_int(meta, "anchors.num_anchors", where, minimum=1)
         params = cls(
-            exemplar_size=get_int(meta, "geometry.exemplar_size", where, minimum=1),
-            search_size=get_int(meta, "geometry.search_size", where, minimum=1),
-            total_stride=get_int(meta, "geometry.total_stride", where, minimum=1),
-            response_size=get_int(meta, "geometry.response_size", where, minimum=1),
-            context=get_float(meta, "geometry.context", where, low=0.0, low_open=True),
+            **geometry,
             cls_output=get_str(meta, "head.cls_output", where),
             loc_output=get_str(meta, "head.loc_output", where),
-            num_anchors=get_int(meta, "anchors.num_anchors", where, minimum=1),
+            num_anchors=num_anchors,
+            anchors=_anchor_boxes(meta, num_anchors * geometry["response_size"] ** 2, where),
             penalty_k=get_float(meta, "tracker.penalty_k", where, low=0.0),
             window_influence=get_float(meta, "tracker.window_influence", where, low=0.0, high=1.0),
             lr=get_float(meta, "tracker.lr", where, low=0.0, high=1.0),
@@ -120,6 +115,19 @@ class RPNParams:
         check_output_shape(meta, params.loc_output, [4 * k, r, r], "anchors.num_anchors and geometry.response_size",
                            where)
         return params
+
+
+def _anchor_boxes(meta: Mapping[str, Any], count: int, where: str) -> np.ndarray:
+    """``anchors.boxes`` as ``[count, 4]`` float64, finite with positive sizes (else BundleError)."""
+    try:
+        anchors = np.asarray(require(meta, "anchors.boxes", where), dtype=np.float64).reshape(count, 4)
+    except ValueError as err:
+        raise BundleError(f"{where}: anchors.boxes must hold num_anchors * response_size^2 = {count} boxes of "
+                          f"4 numbers") from err
+    if not np.all(np.isfinite(anchors)) or np.any(anchors[:, 2:] <= 0):
+        raise BundleError(f"{where}: anchors.boxes must be finite with positive sizes")
+    anchors.flags.writeable = False  # shared by every tracker built from one bundle
+    return anchors
 
 
 @dataclass
@@ -228,39 +236,30 @@ def nms_xywh(boxes: np.ndarray, scores: np.ndarray, iou_threshold: float, top_k:
     return np.asarray(keep, dtype=np.int64)
 
 
-class SiamRPNTracker(TemplateBlending):
+class SiamRPNTracker(SiameseTracker):
     """SiamRPN tracker for any backend whose search graph returns ``cls`` and ``loc``.
 
     Args:
-        backend: Any object with the :class:`~siamtrack.runtime.backend.Backend`
+        backend: Any object with the :class:`~siamtrack.runtime.backends.Backend`
             interface (onnxruntime or the torch adapter).
-        meta: Bundle metadata (``input``, ``geometry``, ``head``, ``anchors``, ``tracker``).
+        meta: The bundle's :class:`~siamtrack.runtime.bundle.BundleMeta` (or its
+            blocks as a mapping, see :class:`~siamtrack.runtime.siamese.SiameseTracker`).
 
     Raises:
         BundleError: if the metadata lacks a needed key or holds a bad value.
     """
 
-    def __init__(self, backend: Backend, meta: dict) -> None:
-        self.backend = backend
-        self.params = p = RPNParams.from_meta(meta)
-        self.transform = InputTransform(require(meta, "input"))
-        count = p.num_anchors * p.response_size ** 2
-        try:
-            self.anchors = np.asarray(require(meta, "anchors.boxes"), dtype=np.float64).reshape(count, 4)
-        except ValueError as err:
-            raise BundleError(f"anchors.boxes must hold num_anchors * response_size^2 = {count} boxes of "
-                              f"4 numbers") from err
-        if not np.all(np.isfinite(self.anchors)) or np.any(self.anchors[:, 2:] <= 0):
-            raise BundleError("anchors.boxes must be finite with positive sizes")
+    params_type = RPNParams
+    params: RPNParams
+
+    def __init__(self, backend: Backend, meta: BundleMeta | Mapping[str, Any]) -> None:
+        super().__init__(backend, meta)
+        p = self.params
+        self.anchors = p.anchors
         self.window = cosine_window(p.response_size, p.num_anchors)
-        z, s = p.exemplar_size, p.search_size
-        self._exemplar_crop = np.empty((z, z, 3), np.uint8)
-        self._exemplar = np.empty((1, 3, z, z), np.float32)
+        s = p.search_size
         self._crop = np.empty((s, s, 3), np.uint8)
         self._search = np.empty((1, 3, s, s), np.float32)
-        self._template_outputs: dict[str, np.ndarray] | None = None
-        self._frame_size: tuple[int, int] | None = None  # (H, W) of the init frame
-        self._center = np.zeros(2)
         self._size = np.ones(2)
 
     @property
@@ -268,57 +267,12 @@ class SiamRPNTracker(TemplateBlending):
         """Current ``[4]`` float64 ``(x, y, w, h)``."""
         return np.concatenate([self._center - self._size / 2.0, self._size])
 
-    def init(self, frame: np.ndarray, box) -> None:
-        """Start tracking the target in ``box`` of ``frame``.
-
-        Args:
-            frame: ``[H, W, 3]`` uint8 BGR (grey accepted, see
-                :func:`~siamtrack.runtime.frames.validate_frame`).
-            box: ``(x, y, w, h)`` in image pixels; may extend past the border
-                but must overlap the frame.
-
-        Raises:
-            ValueError: for a bad frame, a box with non-positive size or
-                non-finite values, or a box wholly outside the frame.
-        """
-        frame, box = validate_init(frame, box)
-        self._center = box_center(box)
+    def _start(self, box: np.ndarray) -> None:
         self._size = box[2:].copy()
-        self._template_outputs = self._template(frame, box)
-        self._frame_size = frame.shape[:2]
 
-    def _template(self, frame: np.ndarray, box: np.ndarray) -> dict[str, np.ndarray]:
-        """Template-graph outputs for the exemplar crop around ``box`` of a validated frame."""
-        p = self.params
-        s_z, _ = context_sizes(box[2], box[3], p.context, p.exemplar_size, p.search_size)
-        crop_square(frame, tuple(box_center(box)), s_z, p.exemplar_size, mean_colour(frame), out=self._exemplar_crop)
-        self.transform(self._exemplar_crop, out=self._exemplar[0])
-        # Keep our own copies: the exemplar buffer is reused at the next call, and a
-        # backend may hand back views of its own buffers.
-        return {name: np.array(value) for name, value in self.backend.template(self._exemplar).items()}
-
-    def set_search_center(self, center, size=None) -> None:
-        """Make the next :meth:`track` search around ``center`` (and at ``size`` if given).
-
-        Optional steering protocol (:mod:`siamtrack.runtime.steering`) used by
-        :class:`~siamtrack.runtime.multi.MultiTargetController`. Only the
-        search state changes, not the template; the search crop side follows
-        from the size as at init.
-
-        Args:
-            center: ``(cx, cy)`` image pixels.
-            size: Optional ``(w, h)`` image pixels (> 0), the size the size
-                penalty compares proposals with.
-
-        Raises:
-            RuntimeError: if called before :meth:`init`.
-            ValueError: for a non-finite centre or a non-positive size.
-        """
-        if self._template_outputs is None:
-            raise RuntimeError("call init(frame, box) before set_search_center")
-        self._center = as_pair(center, "search centre")
-        if size is not None:
-            self._size = as_pair(size, "search size", positive=True)
+    def _set_search_size(self, size: np.ndarray) -> None:
+        # The size the size penalty compares proposals with; the search crop side follows from it as at init.
+        self._size = size
 
     def update(self, frame: np.ndarray) -> tuple[np.ndarray, float]:
         """Locate the target in the next frame: ``([4] float64 (x, y, w, h), fg probability)``.
@@ -344,10 +298,7 @@ class SiamRPNTracker(TemplateBlending):
             BundleError: if the search outputs are missing or mis-shaped.
             FloatingPointError: if the backend returns non-finite values.
         """
-        if self._template_outputs is None:
-            raise RuntimeError("call init(frame, box) before update(frame)")
-        frame = validate_frame(frame)
-        check_same_size(frame, self._frame_size)
+        frame = self._next_frame(frame)
         p = self.params
         _, s_x = context_sizes(self._size[0], self._size[1], p.context, p.exemplar_size, p.search_size)
         scale_z = p.search_size / s_x  # crop pixels per image pixel
@@ -367,8 +318,8 @@ class SiamRPNTracker(TemplateBlending):
         rate = penalty[best] * score[best] * p.lr
         self._center = self._center + boxes[best, :2] / scale_z
         self._size = self._size * (1.0 - rate) + boxes[best, 2:] / scale_z * rate
+        self._clamp_center(frame)
         height, width = frame.shape[:2]
-        np.clip(self._center, 0.0, (width, height), out=self._center)
         limit = np.array([width, height], dtype=np.float64)
         self._size = np.clip(self._size, np.minimum(p.min_size, limit), limit)
         return RPNResult(self.box, float(score[best]), candidates, cand_scores)

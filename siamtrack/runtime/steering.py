@@ -7,15 +7,15 @@ with trackers that also offer:
 * ``set_search_center(center, size=None)`` (:class:`Steerable`): search
   around ``center`` ``(cx, cy)`` (and at ``size`` ``(w, h)``) at the next
   ``update``, e.g. a Kalman prediction, or several probe positions while the
-  target is lost. :class:`~siamtrack.runtime.siamfc.ScoreMapTracker` and
-  :class:`~siamtrack.runtime.siamrpn.SiamRPNTracker` implement it;
+  target is lost. Every :class:`~siamtrack.runtime.siamese.SiameseTracker`
+  (score map, SiamRPN) implements it, and the next protocol too;
 * ``update_template(frame, box, rate)`` (:class:`TemplateUpdatable`): blend
   the appearance in ``box`` into the template with weight ``rate`` (the
   controller calls it only while the target is confidently tracked). Trackers
   without it are re-initialised on the box instead, when appearance updates
   are enabled.
 
-Also here: the small helpers those implementations share.
+Also here: the small helpers those implementations use.
 """
 
 from __future__ import annotations
@@ -25,7 +25,6 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from siamtrack.runtime.bundle import BundleError
-from siamtrack.runtime.frames import validate_init
 
 __all__ = ["Steerable", "TemplateUpdatable", "as_pair", "blend_template_outputs", "check_rate"]
 
@@ -89,39 +88,3 @@ def blend_template_outputs(old: dict[str, np.ndarray], new: dict[str, np.ndarray
                           f"{ {k: v.shape for k, v in old.items()} } vs { {k: v.shape for k, v in new.items()} }")
     return {k: ((1.0 - rate) * old[k] + rate * new[k]).astype(old[k].dtype) for k in old}
 
-
-class TemplateBlending:
-    """Mixin giving a Siamese tracker :meth:`update_template` (the :class:`TemplateUpdatable` protocol).
-
-    The host class keeps its template-graph outputs in ``self._template_outputs``
-    (``None`` before ``init``) and computes new ones with
-    ``self._template(frame, box) -> dict`` on a validated frame and box.
-    """
-
-    _template_outputs: dict[str, np.ndarray] | None
-
-    def _template(self, frame: np.ndarray, box: np.ndarray) -> dict[str, np.ndarray]:
-        raise NotImplementedError
-
-    def update_template(self, frame: np.ndarray, box, rate: float = 1.0) -> None:
-        """Blend the template outputs with those of ``box`` in ``frame``: ``(1 − rate) · old + rate · new``.
-
-        The kernels come out of non-linear layers, so a blend is not the
-        kernel of an averaged image, but it is the usual linear online update
-        of template-updating Siamese trackers; ``rate = 1`` replaces the
-        template. The search state (centre, size) is untouched.
-
-        Args:
-            frame: ``[H, W, 3]`` uint8 BGR (grey accepted).
-            box: ``(x, y, w, h)`` of the target in ``frame``.
-            rate: Blend weight of the new appearance, in ``[0, 1]``.
-
-        Raises:
-            RuntimeError: if called before ``init``.
-            ValueError: for a bad frame or box, or ``rate`` outside ``[0, 1]``.
-        """
-        if self._template_outputs is None:
-            raise RuntimeError("call init(frame, box) before update_template")
-        rate = check_rate(rate)
-        frame, box = validate_init(frame, box)
-        self._template_outputs = blend_template_outputs(self._template_outputs, self._template(frame, box), rate)

@@ -1,55 +1,20 @@
-"""Inference backends: the two exported graphs behind one small interface.
-
-Trackers only ever talk to a :class:`Backend`, so the same tracking logic runs
-on onnxruntime (:class:`OrtBackend`, here) or on the PyTorch model before
-export (the torch adapter in ``siamtrack.export``) — which is what makes
-export parity testable end to end.
-"""
+"""The onnxruntime backend (``backend="onnxruntime"``, the runtime's default): ``template.onnx`` and ``search.onnx``."""
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Protocol, Sequence, runtime_checkable
+from typing import Sequence
 
 import numpy as np
 import onnxruntime as ort
 
-from siamtrack.runtime.bundle import BUNDLE_FILE, BundleError, check_session_shapes, require
+from siamtrack.runtime.bundle import BUNDLE_FILE, BundleError, BundleMeta, check_session_shapes
 
-__all__ = ["Backend", "OrtBackend"]
-
-
-@runtime_checkable
-class Backend(Protocol):
-    """What a tracker needs from a model: the template and search graphs."""
-
-    def template(self, exemplar: np.ndarray) -> dict[str, np.ndarray]:
-        """Run the template branch once per initialisation.
-
-        Args:
-            exemplar: ``[1, 3, Z, Z]`` float32, already normalised as in
-                ``meta["input"]``.
-
-        Returns:
-            The template graph's outputs by name, e.g. ``{"kernel": [1, C, k, k]}``.
-        """
-        ...
-
-    def search(self, crops: np.ndarray, template_outputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """Run the search branch on a batch of search crops.
-
-        Args:
-            crops: ``[N, 3, S, S]`` float32 normalised search crops (N scales).
-            template_outputs: What :meth:`template` returned.
-
-        Returns:
-            The search graph's outputs by name, e.g. ``{"response": [N, 1, R, R]}``.
-        """
-        ...
+__all__ = ["BACKEND", "OrtBackend"]
 
 
 class OrtBackend:
-    """:class:`Backend` on onnxruntime, reading ``template.onnx`` and ``search.onnx``.
+    """:class:`~siamtrack.runtime.backends.Backend` on onnxruntime, reading ``template.onnx`` and ``search.onnx``.
 
     The search graph is fed by name: the crop input (``graphs.search.inputs[0]``)
     plus every template output whose name is also a search input, so bundles
@@ -69,7 +34,7 @@ class OrtBackend:
             template outputs.
     """
 
-    def __init__(self, bundle_dir: str | Path, meta: dict, providers: Sequence[str] | None = None,
+    def __init__(self, bundle_dir: str | Path, meta: BundleMeta, providers: Sequence[str] | None = None,
                  threads: int | None = None) -> None:
         bundle_dir = Path(bundle_dir)
         options = ort.SessionOptions()
@@ -85,8 +50,8 @@ class OrtBackend:
             check_session_shapes(meta, graph, [(i.name, i.shape) for i in session.get_inputs()],
                                  [(o.name, o.shape) for o in session.get_outputs()], str(bundle_dir / BUNDLE_FILE))
 
-        self.exemplar_name: str = require(meta, "graphs.template.inputs")[0]["name"]
-        self.crop_name: str = require(meta, "graphs.search.inputs")[0]["name"]
+        self.exemplar_name: str = meta.graphs.template.inputs[0].name
+        self.crop_name: str = meta.graphs.search.inputs[0].name
         self.template_output_names = [o.name for o in self._template.get_outputs()]
         self.search_output_names = [o.name for o in self._search.get_outputs()]
         template_inputs = [i.name for i in self._template.get_inputs()]
@@ -104,21 +69,25 @@ class OrtBackend:
                               f"(template outputs: {self.template_output_names})")
 
     @staticmethod
-    def _session(bundle_dir: Path, meta: dict, graph: str, options: ort.SessionOptions,
+    def _session(bundle_dir: Path, meta: BundleMeta, graph: str, options: ort.SessionOptions,
                  providers: list[str]) -> ort.InferenceSession:
-        path = bundle_dir / require(meta, f"files.{graph}.path")
+        path = bundle_dir / meta.files[graph].path
         return ort.InferenceSession(str(path), sess_options=options, providers=providers)
 
     def template(self, exemplar: np.ndarray) -> dict[str, np.ndarray]:
-        """See :meth:`Backend.template`."""
+        """See :meth:`siamtrack.runtime.backends.Backend.template`."""
         exemplar = np.ascontiguousarray(exemplar, dtype=np.float32)
         outputs = self._template.run(None, {self.exemplar_name: exemplar})
         return dict(zip(self.template_output_names, outputs))
 
     def search(self, crops: np.ndarray, template_outputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """See :meth:`Backend.search`."""
+        """See :meth:`siamtrack.runtime.backends.Backend.search`."""
         feed = {self.crop_name: np.ascontiguousarray(crops, dtype=np.float32)}
         for name in self._fed_from_template:
             feed[name] = template_outputs[name]
         outputs = self._search.run(None, feed)
         return dict(zip(self.search_output_names, outputs))
+
+
+#: What ``create_backend("onnxruntime", ...)`` builds.
+BACKEND = OrtBackend

@@ -1,0 +1,123 @@
+"""Inference backends: the two exported graphs behind one small interface, found by name.
+
+Trackers only ever talk to a :class:`Backend`, so the same tracking logic runs
+on onnxruntime (``"onnxruntime"``, :mod:`siamtrack.runtime.backends.onnxruntime`)
+or on the PyTorch model before export (``"torch"``, in ``siamtrack.export``,
+which is what makes export parity testable end to end).
+
+A backend is a factory ``(bundle_dir, meta, **options) -> Backend`` known by
+name (:func:`create_backend`):
+
+* a module ``siamtrack/runtime/backends/<name>.py`` that defines ``BACKEND``
+  is found by its file name: adding a runtime backend is that one new file;
+* a backend that lives elsewhere is listed in :data:`BACKENDS` (or given to
+  :func:`register_backend`) as ``"module:attribute"``, imported the first time
+  it is asked for. That is how the torch backend is known without the runtime
+  ever importing torch.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import pkgutil
+from pathlib import Path
+from typing import Any, Callable, Protocol, runtime_checkable
+
+import numpy as np
+
+from siamtrack.runtime.bundle import BundleMeta
+
+__all__ = ["BACKENDS", "Backend", "BackendFactory", "backend_names", "create_backend", "get_backend",
+           "register_backend"]
+
+
+@runtime_checkable
+class Backend(Protocol):
+    """What a tracker needs from a model: the template and search graphs."""
+
+    def template(self, exemplar: np.ndarray) -> dict[str, np.ndarray]:
+        """Run the template branch once per initialisation.
+
+        Args:
+            exemplar: ``[1, 3, Z, Z]`` float32, already normalised as the bundle's ``input`` says.
+
+        Returns:
+            The template graph's outputs by name, e.g. ``{"kernel": [1, C, k, k]}``.
+        """
+        ...
+
+    def search(self, crops: np.ndarray, template_outputs: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """Run the search branch on a batch of search crops.
+
+        Args:
+            crops: ``[N, 3, S, S]`` float32 normalised search crops (N scales).
+            template_outputs: What :meth:`template` returned.
+
+        Returns:
+            The search graph's outputs by name, e.g. ``{"response": [N, 1, R, R]}``.
+        """
+        ...
+
+
+#: ``(bundle_dir, meta, **options) -> Backend``; ``bundle_dir`` may be ``None`` for backends that
+#: read no bundle file (the torch backend on a model in memory).
+BackendFactory = Callable[..., Backend]
+
+#: Backends outside this package, by name: a factory or ``"module:attribute"`` imported on first use.
+BACKENDS: dict[str, BackendFactory | str] = {"torch": "siamtrack.export.torch_backend:TorchBackend"}
+
+
+def register_backend(name: str, factory: BackendFactory | str) -> None:
+    """Make ``name`` usable as ``load_tracker(..., backend=name)``.
+
+    Args:
+        name: Backend name.
+        factory: ``(bundle_dir, meta, **options) -> Backend``, or ``"module:attribute"``
+            naming one (imported only when the backend is used).
+    """
+    BACKENDS[name] = factory
+
+
+def _package_modules() -> list[str]:
+    return sorted(m.name for m in pkgutil.iter_modules([str(Path(__file__).parent)]) if not m.name.startswith("_"))
+
+
+def backend_names() -> list[str]:
+    """Every backend name known, without importing any backend."""
+    return sorted(set(BACKENDS) | set(_package_modules()))
+
+
+def get_backend(name: str) -> BackendFactory:
+    """The factory of backend ``name`` (imported now if it was given as ``"module:attribute"``).
+
+    Raises:
+        ValueError: for an unknown name, listing the known ones.
+    """
+    entry = BACKENDS.get(name)
+    if entry is None and name in _package_modules():
+        entry = f"{__name__}.{name}:BACKEND"
+    if entry is None:
+        raise ValueError(f"unknown backend {name!r}; known backends: {backend_names()} (a new one is a module "
+                         f"siamtrack/runtime/backends/<name>.py defining BACKEND, or register_backend(name, factory))")
+    if isinstance(entry, str):
+        module, _, attribute = entry.partition(":")
+        entry = getattr(importlib.import_module(module), attribute)
+        BACKENDS[name] = entry
+    return entry
+
+
+def create_backend(name: str, bundle_dir: str | Path | None, meta: BundleMeta, **options: Any) -> Backend:
+    """Build backend ``name`` for a verified bundle.
+
+    Args:
+        name: ``"onnxruntime"``, ``"torch"`` or any registered name (:func:`backend_names`).
+        bundle_dir: The bundle folder (``None`` where the backend reads no file).
+        meta: The bundle's verified metadata.
+        **options: The backend's own settings (onnxruntime: ``providers``, ``threads``;
+            torch: ``model`` or ``checkpoint``).
+
+    Raises:
+        ValueError: for an unknown backend name.
+    """
+    return get_backend(name)(bundle_dir, meta, **options)
