@@ -15,7 +15,7 @@ from siamtrack.data.sequences import render_sequence
 from siamtrack.export.bundle_from_checkpoint import export_checkpoint
 from siamtrack.export.model_io import load_model
 from siamtrack.export.torch_backend import torch_tracker
-from siamtrack.runtime import ScoreMapTracker, load_bundle_meta, load_tracker
+from siamtrack.runtime import ScoreMapTracker, load_bundle_meta, load_tracker, run_tracker
 
 # family -> (stride and side of the tracked response, names of the search graph's outputs)
 EXPECTED = {
@@ -78,3 +78,12 @@ def test_runtime_tracks_a_clip_like_the_torch_model(exported):
         assert np.isfinite(box_o).all() and box_o[2] > 0 and box_o[3] > 0
         assert np.abs(box_o - box_t).max() <= 0.5, f"frame {i}: {box_o} vs {box_t}"
         assert score_o == pytest.approx(score_t, rel=1e-3, abs=1e-5)
+
+
+def test_torch_backend_loads_the_checkpoint_through_the_registry(exported):
+    _, result, meta, _, out = exported
+    seq = render_sequence(seed=5, index=2, length=6)
+    frames = [seq.frame(i) for i in range(len(seq))]
+    by_name = run_tracker(load_tracker(out, backend="torch", checkpoint=result["checkpoint"]), frames, seq.boxes[0])
+    direct = run_tracker(torch_tracker(load_model(result["checkpoint"])[0], meta), frames, seq.boxes[0])
+    np.testing.assert_array_equal(by_name.boxes, direct.boxes)

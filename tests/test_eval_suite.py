@@ -83,7 +83,7 @@ def test_bundle_factory_builds_overridden_trackers(toy_bundle):
     factory = BundleTrackerFactory(toy_bundle, {"window_influence": 0.9}, threads=1)
     tracker = factory()
     assert tracker.params.window_influence == 0.9
-    assert factory() is not tracker and factory._backend is not None   # fresh state, shared sessions
+    assert factory() is not tracker and factory().backend is tracker.backend   # fresh state, shared sessions
     info = factory.info()
     assert info["kind"] == "bundle" and info["tracker_overrides"] == {"window_influence": 0.9}
     # The override really changes tracking: a heavy cosine window makes it lag behind the square.

@@ -10,11 +10,11 @@ from siamtrack.data.sequences import render_sequence
 from siamtrack.export.bundle_from_checkpoint import spec_from_config, synthetic_pair
 from siamtrack.export.onnx_export import export_bundle
 from siamtrack.export.parity import ParityError, check_parity
-from siamtrack.export.torch_backend import torch_tracker
+from siamtrack.export.torch_backend import TorchBackend, torch_tracker
 from siamtrack.models.backbones.alexnet import AlexNet
 from siamtrack.models.heads import XCorr
 from siamtrack.models.siamfc import SiamFC
-from siamtrack.runtime import load_bundle_meta, load_tracker
+from siamtrack.runtime import load_bundle_meta, load_tracker, run_tracker, tracker_from_backend
 from siamtrack.runtime.bundle import sha256_file
 from conftest import compose_train
 from omegaconf import OmegaConf
@@ -81,3 +81,18 @@ def test_torch_and_onnx_trackers_agree_on_a_clip(exported):
         box_t, score_t = torch_t.update(seq.frame(i))
         assert np.abs(box_o - box_t).max() <= 0.5, f"frame {i}: {box_o} vs {box_t}"
         assert score_o == pytest.approx(score_t, rel=1e-3, abs=1e-6)
+
+
+def test_torch_backend_through_the_registry_equals_the_torch_tracker(exported):
+    model, meta, _, out = exported
+    seq = render_sequence(seed=5, index=1, length=10)
+    frames = [seq.frame(i) for i in range(len(seq))]
+    via_registry = run_tracker(load_tracker(out, backend="torch", model=model), frames, seq.boxes[0])
+    # what torch_tracker always built: the runtime's tracker on a TorchBackend of the model
+    direct = run_tracker(tracker_from_backend(TorchBackend(None, meta, model=model), meta), frames, seq.boxes[0])
+    in_memory = run_tracker(torch_tracker(model, meta), frames, seq.boxes[0])
+    for run in (via_registry, in_memory):
+        np.testing.assert_array_equal(run.boxes, direct.boxes)
+        np.testing.assert_array_equal(run.scores, direct.scores)
+    with pytest.raises(ValueError, match="exactly one of model"):
+        load_tracker(out, backend="torch")

@@ -300,8 +300,17 @@ NO_TORCH_CHILD = textwrap.dedent("""
         tracker.init(frames[0], (50, 40, 20, 20))
         for frame in frames[1:]:
             box, score = tracker.update(frame)
+    # The backend registry knows the torch backend by name only; the loop is numpy.
+    from siamtrack.runtime import backend_names, run_tracker
+    assert "torch" in backend_names()
+    run = run_tracker(load_tracker(sys.argv[1], backend="onnxruntime", threads=1), frames, (50, 40, 20, 20))
     assert "torch" not in sys.modules, "torch was imported"
-    print("NO_TORCH_OK", box.round(1).tolist())
+    try:
+        load_tracker(sys.argv[1], backend="torch", model=None)
+        raise AssertionError("the torch backend loaded without torch")
+    except ImportError as err:
+        assert "torch is blocked" in str(err), err
+    print("NO_TORCH_OK", box.round(1).tolist(), len(run.boxes))
 """)
 
 

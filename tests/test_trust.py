@@ -216,11 +216,10 @@ def test_bench_runtime_follows_no_recorded_checkpoint_and_refuses_a_hostile_give
 def test_bench_runtime_reports_a_checkpoint_other_than_the_exported_one(good_checkpoint):
     from siamtrack.bench.runtime import _source_model
 
-    model, path, note = _source_model({"source": {"checkpoint_sha256": "0" * 64}}, str(good_checkpoint))
+    model, path, note = _source_model({"checkpoint_sha256": "0" * 64}, str(good_checkpoint))
     assert model is not None and path == str(good_checkpoint)
     assert "the bundle was exported from 000000000000" in note
-    assert _source_model({"source": {"checkpoint_sha256": sha256_file(good_checkpoint)}}, str(good_checkpoint))[2] \
-        is None
+    assert _source_model({"checkpoint_sha256": sha256_file(good_checkpoint)}, str(good_checkpoint))[2] is None
 
 
 def test_resume_and_init_from_a_hostile_checkpoint_load_tensors_only(run_config, victims, tmp_path, capsys):

@@ -14,7 +14,7 @@ fraction of the compute limit reached.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Mapping
 
 import numpy as np
 import torch
@@ -55,8 +55,11 @@ def search_flops_per_frame(model: torch.nn.Module, meta: BundleMeta) -> float:
     return float(counter.get_total_flops())
 
 
-def _source_model(meta: BundleMeta, checkpoint: str | None) -> tuple[torch.nn.Module | None, str | None, str | None]:
+def _source_model(recorded: Mapping[str, Any] | None,
+                  checkpoint: str | None) -> tuple[torch.nn.Module | None, str | None, str | None]:
     """The torch baseline's model from an explicitly given ``checkpoint``; ``(model, path, note)``.
+
+    ``recorded`` is the bundle's ``source`` block (``None`` if it has none).
 
     ``bundle.json``'s ``source.checkpoint`` is never followed on its own: a
     bundle is data anyone can hand over, and its path could name any file. A
@@ -71,7 +74,7 @@ def _source_model(meta: BundleMeta, checkpoint: str | None) -> tuple[torch.nn.Mo
     from siamtrack.export.model_io import load_model
     from siamtrack.runtime.bundle import sha256_file
 
-    recorded = meta.source or {}
+    recorded = recorded or {}
     if not checkpoint:
         hint = f" (the bundle names {recorded['checkpoint']!r}; pass it if you trust it)" \
             if recorded.get("checkpoint") else ""
@@ -115,7 +118,7 @@ def bench_runtime(cfg) -> dict[str, Any]:
     metas = {b: load_bundle_meta(b) for b in bundles}
     first = metas[bundles[0]]
     try:
-        model, source, note = _source_model(first, opts.checkpoint) if opts.torch else (None, None, None)
+        model, source, note = _source_model(first.source, opts.checkpoint) if opts.torch else (None, None, None)
     except (CheckpointError, UnsafeConfigError, KeyError) as exc:
         raise SystemExit(f"error: checkpoint={opts.checkpoint}: {exc}") from exc
     if note:

@@ -106,25 +106,18 @@ def write_results(result: TrackRun, output: Path) -> None:
 
 
 @dataclass
-class MultiTrackResult:
-    """Output of :func:`track_multi`.
+class MultiTrackResult(TrackRun):
+    """Output of :func:`track_multi`: a :class:`~siamtrack.runtime.loop.TrackRun` of ``K`` targets.
 
     Attributes:
         boxes: ``[T, K, 4]`` float64 ``(x, y, w, h)`` per frame and target; row 0 the initial boxes.
         scores: ``[T, K]`` raw scores; ``nan`` for frame 0.
+        frame_seconds: ``[T]`` time inside the controller's ``init``/``update`` per frame (``fps``:
+            all targets together, init included).
         tracked: ``[T, K]`` bool, tracked (``True``) or lost.
-        seconds: Time spent inside the controller's ``init``/``update``.
     """
 
-    boxes: np.ndarray
-    scores: np.ndarray
     tracked: np.ndarray
-    seconds: float = 0.0
-
-    @property
-    def fps(self) -> float:
-        """Frames per second of tracking time (all targets together, init included)."""
-        return len(self.boxes) / self.seconds if self.seconds > 0 else float("inf")
 
 
 class _Targets:
@@ -173,7 +166,7 @@ def track_multi(controller: MultiTargetController, frames: Iterable[np.ndarray],
 
     def result(run: TrackRun) -> MultiTrackResult:
         tracked = np.asarray(targets.tracked[:len(run.boxes)], dtype=bool)
-        return MultiTrackResult(run.boxes, run.scores, tracked, run.seconds)
+        return MultiTrackResult(run.boxes, run.scores, run.frame_seconds, tracked)
 
     def callback(index: int, frame: np.ndarray, _boxes: np.ndarray, _scores: np.ndarray) -> None:
         on_frame(index, frame, targets.states)

@@ -324,7 +324,7 @@ def _present(pairs: Sequence[tuple[str, Any]], extra: Mapping[str, Any]) -> dict
 
 @dataclass(frozen=True)
 class FileEntry:
-    """One entry of ``files``: a graph file inside the bundle and its SHA-256 (64 lowercase hex characters)."""
+    """One entry of ``files``: a graph file inside the bundle (relative path) and its hex SHA-256."""
 
     path: str
     sha256: str

@@ -44,10 +44,11 @@ class SiameseParams:
     context: float
 
     @staticmethod
-    def _common(meta: Mapping[str, Any], where: str) -> tuple[dict[str, Any], Mapping[str, Any]]:
-        """``(geometry fields, tracker block)``, both strictly checked (a subclass's ``from_meta`` starts here)."""
-        tracker = require_mapping(meta, "tracker", where)
-        return geometry_values(meta, where), tracker
+    def _geometry(meta: Mapping[str, Any], where: str) -> dict[str, Any]:
+        """The geometry fields, strictly checked, once the ``tracker`` block is known to be a mapping
+        (where a head type's ``from_meta`` starts)."""
+        require_mapping(meta, "tracker", where)
+        return geometry_values(meta, where)
 
 
 class SiameseTracker:

@@ -95,7 +95,7 @@ class ScoreMapParams(SiameseParams):
         Raises:
             BundleError: naming the key, for a missing key, a wrong type or an out-of-range value.
         """
-        geometry, _ = cls._common(meta, where)
+        geometry = cls._geometry(meta, where)
         params = cls(
             **geometry,
             response_output=get_str(meta, "head.response_output", where),

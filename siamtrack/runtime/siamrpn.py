@@ -94,7 +94,7 @@ class RPNParams(SiameseParams):
         Raises:
             BundleError: naming the key, for a missing key, a wrong type or an out-of-range value.
         """
-        geometry, _ = cls._common(meta, where)
+        geometry = cls._geometry(meta, where)
         num_anchors = get_int(meta, "anchors.num_anchors", where, minimum=1)
         params = cls(
             **geometry,
