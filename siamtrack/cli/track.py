@@ -35,7 +35,7 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable
+from typing import Callable, Iterable
 
 import numpy as np
 from omegaconf import OmegaConf
@@ -204,6 +204,18 @@ def _multi_config(cfg, meta: BundleMeta) -> MultiTargetConfig:
     return MultiTargetConfig.from_mapping(values)
 
 
+def _keeping_partial(run: Callable[[], TrackRun], write: Callable[[TrackRun, Path], None], output: Path,
+                     progress: tqdm) -> TrackRun:
+    """``run()``; when it stops at a frame, the results of the frames before it are written into ``output`` first."""
+    try:
+        return run()
+    except TrackingAborted as exc:
+        write(exc.partial, output)
+        raise
+    finally:
+        progress.close()
+
+
 def _track_many(cfg, boxes: np.ndarray, reader: FrameReader, output: Path, providers) -> MultiTrackResult:
     """Several targets: one tracker each on a shared backend, driven by the controller."""
     meta = load_bundle_meta(cfg.bundle)
@@ -225,13 +237,8 @@ def _track_many(cfg, boxes: np.ndarray, reader: FrameReader, output: Path, provi
             sink.write(canvas)
             progress.update(1)
 
-        try:
-            result = track_multi(controller, reader, boxes, on_frame)
-        except TrackingAborted as exc:
-            write_multi_results(exc.partial, output)
-            raise
-        finally:
-            progress.close()
+        result = _keeping_partial(lambda: track_multi(controller, reader, boxes, on_frame), write_multi_results,
+                                  output, progress)
     write_multi_results(result, output)
     return result
 
@@ -283,13 +290,8 @@ def _run_track(cfg) -> None:
             sink.write(draw_box(frame.copy(), result, label=label))
             progress.update(1)
 
-        try:
-            result = run_tracker(tracker, reader, boxes[0], on_frame)
-        except TrackingAborted as exc:
-            write_results(exc.partial, output)
-            raise
-        finally:
-            progress.close()
+        result = _keeping_partial(lambda: run_tracker(tracker, reader, boxes[0], on_frame), write_results, output,
+                                  progress)
     write_results(result, output)
     _report_skipped(reader, output)
     print(f"tracked {len(result.boxes)} frames at {result.fps:.1f} FPS (tracking time only); "

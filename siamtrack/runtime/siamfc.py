@@ -172,16 +172,11 @@ def peak_to_displacement(peak_rc: np.ndarray, upsampled_size: int, total_stride:
 
 
 class ScoreMapTracker(SiameseTracker):
-    """SiamFC-style tracker for any backend whose search graph returns a score map.
+    """SiamFC-style tracker for any backend whose search graph returns a score map (module docstring).
 
-    Args:
-        backend: Any object with the :class:`~siamtrack.runtime.backends.Backend`
-            interface (onnxruntime or the torch adapter).
-        meta: The bundle's :class:`~siamtrack.runtime.bundle.BundleMeta` (or its
-            blocks as a mapping, see :class:`~siamtrack.runtime.siamese.SiameseTracker`).
-
-    Raises:
-        BundleError: if the metadata lacks a needed key or holds a bad value.
+    Built as every :class:`~siamtrack.runtime.siamese.SiameseTracker`:
+    ``ScoreMapTracker(backend, meta)``, ``meta`` a bundle's
+    :class:`~siamtrack.runtime.bundle.BundleMeta` with ``head.type == "score_map"``.
     """
 
     params_type = ScoreMapParams

@@ -237,16 +237,11 @@ def nms_xywh(boxes: np.ndarray, scores: np.ndarray, iou_threshold: float, top_k:
 
 
 class SiamRPNTracker(SiameseTracker):
-    """SiamRPN tracker for any backend whose search graph returns ``cls`` and ``loc``.
+    """SiamRPN tracker for any backend whose search graph returns ``cls`` and ``loc`` (module docstring).
 
-    Args:
-        backend: Any object with the :class:`~siamtrack.runtime.backends.Backend`
-            interface (onnxruntime or the torch adapter).
-        meta: The bundle's :class:`~siamtrack.runtime.bundle.BundleMeta` (or its
-            blocks as a mapping, see :class:`~siamtrack.runtime.siamese.SiameseTracker`).
-
-    Raises:
-        BundleError: if the metadata lacks a needed key or holds a bad value.
+    Built as every :class:`~siamtrack.runtime.siamese.SiameseTracker`:
+    ``SiamRPNTracker(backend, meta)``, ``meta`` a bundle's
+    :class:`~siamtrack.runtime.bundle.BundleMeta` with ``head.type == "rpn"``.
     """
 
     params_type = RPNParams
