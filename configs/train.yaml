@@ -1,9 +1,10 @@
-# siamtrack-train: compose a model, data, optimiser and trainer.
+# siamtrack-train: compose a model, data, optimiser, learning-rate schedule and trainer.
 #   siamtrack-train model=siamfc trainer.max_steps=300 data.seed=3
 defaults:
   - model: siamfc
   - data: synthetic
   - optim: sgd
+  - schedule: exponential
   - trainer: default
   - _self_
   - optional experiment: null

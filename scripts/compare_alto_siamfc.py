@@ -25,7 +25,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from siamtrack.cli._hydra import CONFIG_DIR
-from siamtrack.cli.train import build_trainer
+from siamtrack.engine.build import build_trainer
 from siamtrack.data.sequences import synthetic_benchmark
 from siamtrack.eval import evaluate_trackers, print_table
 from siamtrack.export.bundle_from_checkpoint import export_checkpoint

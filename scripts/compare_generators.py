@@ -98,7 +98,7 @@ def train_and_export(name: str, data_overrides: list[str], steps: int, width: fl
     Raises:
         SystemExit: when ``reuse`` finds a bundle trained with other overrides.
     """
-    from siamtrack.cli.train import build_trainer
+    from siamtrack.engine.build import build_trainer
     from siamtrack.export.bundle_from_checkpoint import export_checkpoint
 
     overrides = ["experiment=demo", *data_overrides, f"run_name=compare_{name}", f"seed={seed}",

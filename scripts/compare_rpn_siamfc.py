@@ -42,7 +42,7 @@ import torch
 from hydra import compose, initialize_config_dir
 
 from siamtrack.cli._hydra import CONFIG_DIR
-from siamtrack.cli.train import build_trainer
+from siamtrack.engine.build import build_trainer
 from siamtrack.data.sequences import synthetic_benchmark
 from siamtrack.data.synthetic import SyntheticPairs
 from siamtrack.eval import evaluate_trackers

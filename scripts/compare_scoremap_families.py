@@ -26,7 +26,7 @@ from pathlib import Path
 from hydra import compose, initialize_config_dir
 
 from siamtrack.cli._hydra import CONFIG_DIR
-from siamtrack.cli.train import build_trainer
+from siamtrack.engine.build import build_trainer
 from siamtrack.data.sequences import synthetic_benchmark
 from siamtrack.engine.checkpoint import checkpoint_path
 from siamtrack.eval import evaluate_trackers, print_table, save_json

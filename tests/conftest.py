@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from hydra import compose, initialize_config_dir
 
-from siamtrack.cli._hydra import CONFIG_DIR
+from siamtrack.configs import CONFIG_DIR
 
 ROOT = Path(__file__).resolve().parents[1]
 PYTHON = sys.executable

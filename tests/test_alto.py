@@ -3,17 +3,20 @@
 import math
 import shutil
 from contextlib import nullcontext
+from types import SimpleNamespace
 
 import pytest
 import torch
 import torch.nn.functional as F
 
 from conftest import compose_train
-from siamtrack.cli.train import build_trainer
+from siamtrack.engine.build import build_trainer
 from siamtrack.engine.checkpoint import load_checkpoint
-from siamtrack.engine.tasks import response_peaks
-from siamtrack.engine.tasks_alto import AltoTask, crop_patches, soft_argmax
-from siamtrack.losses_gan import discriminator_loss, generator_adversarial_loss, soft_location_mse
+from siamtrack.engine.hooks import AdversarialStart
+from siamtrack.engine.settings import ConfigError
+from siamtrack.engine.tasks.scoremap import ScoreMapTask, response_peaks
+from siamtrack.engine.tasks.alto import AltoTask, crop_patches, soft_argmax
+from siamtrack.losses.gan import discriminator_loss, generator_adversarial_loss, soft_location_mse
 from siamtrack.models.backbones.alexnet import AlexNet
 from siamtrack.models.discriminator import PatchDiscriminator
 from siamtrack.models.heads import XCorr
@@ -231,16 +234,24 @@ def test_discriminator_steps_alone_learn_to_separate_real_from_fake():
 
 
 def test_step_ratio_and_adversarial_start():
-    task = make_task(d_steps=2, g_steps=3, adv_start=5)
+    task = make_task(d_steps=2, g_steps=3)
+    hook = AdversarialStart(step=5)
+    trainer = SimpleNamespace(modules=task.modules(), task=task, step=0)
+    hook.register(trainer)
     calls = []
+    hook.before_step()
     stats = task.train_step(smooth_batch(), optimizers(task), nullcontext,
                             lambda loss, name: (loss.backward(), calls.append(name)), step=0)
     assert calls == ["discriminator"] * 2 + ["generator"] * 3
     assert "loss_g_adv" not in stats  # before adv_start: L_G has no adversarial term
+    trainer.step = 5
+    hook.before_step()
     stats = task.train_step(smooth_batch(), optimizers(task), nullcontext, lambda loss, name: loss.backward(), step=5)
     assert "loss_g_adv" in stats
     with pytest.raises(ValueError):
         make_task(d_steps=0, g_steps=0)
+    with pytest.raises(ConfigError, match="adversarial term"):
+        AdversarialStart(step=5).register(SimpleNamespace(task=ScoreMapTask(task.generator)))
 
 
 def test_negative_pairs_are_left_out_of_the_adversarial_and_mse_terms():
@@ -250,7 +261,7 @@ def test_negative_pairs_are_left_out_of_the_adversarial_and_mse_terms():
     gen = task.generate(batch)
     assert gen.weight.tolist() == [1.0, 0.0]
     batch["box"][1] = torch.tensor([900.0, 900.0, 10.0, 10.0])  # a negative's box lies outside the crop
-    _, stats = task.generator_objective(task.generate(batch), batch, step=0)
+    _, stats = task.generator_objective(task.generate(batch), batch)
     assert math.isfinite(stats["loss_g_mse"]) and stats["loss_g_mse"] < 100
 
 

@@ -445,7 +445,7 @@ def test_mix_config_takes_lasot_and_coco(tmp_path, capsys):
 
 
 def test_trainer_trains_on_a_lasot_folder(tmp_path):
-    from siamtrack.cli.train import build_trainer
+    from siamtrack.engine.build import build_trainer
 
     write_lasot(tmp_path / "lasot")
     cfg = compose_train("data=lasot", f"data.root={tmp_path / 'lasot'}", "data.min_size=4", "trainer.max_steps=3")

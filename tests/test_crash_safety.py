@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from conftest import PYTHON, ROOT, compose_train
-from siamtrack.cli.train import build_trainer
+from siamtrack.engine.build import build_trainer
 from siamtrack.engine.checkpoint import find_latest, load_checkpoint
 from siamtrack.engine.tasks import NonFiniteLossError
 from test_trainer import NaNAfter, weights

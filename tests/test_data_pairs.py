@@ -117,7 +117,7 @@ def test_mix_config_leaves_out_sources_without_a_root(tmp_path, capsys):
 
 
 def test_trainer_trains_on_a_got10k_folder(tmp_path):
-    from siamtrack.cli.train import build_trainer
+    from siamtrack.engine.build import build_trainer
 
     write_got10k(tmp_path / "got", "train", n=3, length=10)
     write_got10k(tmp_path / "got", "val", n=2, length=8)

@@ -9,8 +9,8 @@ from hydra import compose, initialize_config_dir
 from torch.utils.data import default_collate
 
 from conftest import PYTHON, ROOT, compose_train
-from siamtrack.cli._hydra import CONFIG_DIR
-from siamtrack.cli.train import build_trainer
+from siamtrack.configs import CONFIG_DIR
+from siamtrack.engine.build import build_trainer
 from siamtrack.engine.checkpoint import load_checkpoint
 from siamtrack.engine.sampler import StepBatchSampler
 

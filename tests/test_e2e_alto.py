@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from conftest import PYTHON, ROOT, compose_train
-from siamtrack.cli.train import build_trainer
+from siamtrack.engine.build import build_trainer
 from siamtrack.data.sequences import render_sequence
 from siamtrack.engine.checkpoint import load_checkpoint
 from siamtrack.export.model_io import load_model

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from conftest import compose_train
-from siamtrack.cli.train import build_trainer
+from siamtrack.engine.build import build_trainer
 from siamtrack.data.sequences import render_sequence
 from siamtrack.export.bundle_from_checkpoint import export_checkpoint
 from siamtrack.export.model_io import load_model

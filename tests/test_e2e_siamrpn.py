@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from conftest import PYTHON, ROOT, compose_train
-from siamtrack.cli.train import build_trainer
+from siamtrack.engine.build import build_trainer
 from siamtrack.engine.checkpoint import CheckpointError, load_checkpoint
 from siamtrack.data.sequences import render_sequence
 from siamtrack.export.bundle_from_checkpoint import export_checkpoint
@@ -50,7 +50,7 @@ def test_resume_continues_exactly(tmp_path: Path):
     """Anchor sampling, warm-up and freezing are pure functions of pairs and step: a run resumed
     from its step-2 checkpoint (inside both the warm-up and the frozen phase) ends where an
     uninterrupted one does."""
-    overrides = ("model=siamrpn", "model.task.warmup_steps=3", "model.task.freeze_backbone_steps=3")
+    overrides = ("model=siamrpn", "schedule.warmup_steps=3", "model.hooks.freeze_backbone.steps=3")
     full = build_trainer(compose_train(*overrides), tmp_path / "full")
     full.fit()
     (tmp_path / "resumed/checkpoints").mkdir(parents=True)
@@ -95,7 +95,7 @@ def test_siamrpn_experiment_recipe_composes():
     """experiment=siamrpn selects the model and the recipe the README and the comparison script use."""
     from hydra import compose, initialize_config_dir
 
-    from siamtrack.cli._hydra import CONFIG_DIR
+    from siamtrack.configs import CONFIG_DIR
 
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
         cfg = compose("train", overrides=["experiment=siamrpn"])

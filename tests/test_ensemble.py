@@ -10,8 +10,8 @@ import torch
 from hydra.utils import instantiate
 
 from conftest import compose_train
-from siamtrack.engine.tasks import ScoreMapTask
-from siamtrack.engine.tasks_scoremap import EnsembleTask
+from siamtrack.engine.tasks.scoremap import ScoreMapTask
+from siamtrack.engine.tasks.scoremap import EnsembleTask
 from siamtrack.losses import balanced_logistic_loss
 from siamtrack.models.backbones.alexnet import AlexNet
 from siamtrack.models.backbones.base import Backbone, FeatureInfo

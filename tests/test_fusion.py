@@ -6,7 +6,7 @@ import torch.nn.functional as F
 from hydra.utils import instantiate
 
 from conftest import compose_train
-from siamtrack.engine.tasks_scoremap import FusionTask
+from siamtrack.engine.tasks.scoremap import FusionTask
 from siamtrack.losses import balanced_logistic_loss
 from siamtrack.models.backbones.alexnet import AlexNet
 from siamtrack.models.backbones.base import Backbone, FeatureInfo

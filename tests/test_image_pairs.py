@@ -135,7 +135,7 @@ def test_config_file_matches_the_dataset_defaults(tmp_path):
 
 
 def test_trainer_trains_on_a_photo_folder(tmp_path):
-    from siamtrack.cli.train import build_trainer
+    from siamtrack.engine.build import build_trainer
 
     cfg = compose_train("data=images", f"data.root={write_photos(tmp_path / 'photos', n=3)}", "trainer.max_steps=3")
     trainer = build_trainer(cfg, tmp_path / "run")

@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from siamtrack.losses_rpn import rpn_cls_loss, rpn_loss, rpn_reg_loss
+from siamtrack.losses.rpn import rpn_cls_loss, rpn_loss, rpn_reg_loss
 
 
 def nll(logit_bg: float, logit_fg: float, cls: int) -> float:

@@ -5,6 +5,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -13,7 +14,9 @@ from omegaconf import OmegaConf
 
 from conftest import compose_train
 from siamtrack.data.sequences import render_sequence
-from siamtrack.engine.tasks_rpn import RPNTask
+from siamtrack.engine.hooks import FreezeBackbone
+from siamtrack.engine.settings import ConfigError
+from siamtrack.engine.tasks.rpn import RPNTask
 from siamtrack.export.bundle_from_checkpoint import spec_from_config, synthetic_pair
 from siamtrack.export.onnx_export import export_bundle
 from siamtrack.export.torch_backend import torch_tracker
@@ -134,45 +137,36 @@ def test_step_is_deterministic_and_negative_pairs_have_no_positives():
     assert not (labels[0] == 1).any() and (labels[0] == 0).sum() == 16 and (labels[1] == 1).any()
 
 
-def test_warmup_scales_the_lr_for_that_step_only():
-    task = RPNTask(make_model(), warmup_steps=10, warmup_start=0.2)
-    assert task.lr_factor(0) == pytest.approx(0.2) and task.lr_factor(5) == pytest.approx(0.6)
-    assert task.lr_factor(10) == 1.0
-    opt = torch.optim.SGD(task.param_groups()["model"], lr=0.1)
-    seen = []
-
-    def backward(loss, name):
-        seen.append(opt.param_groups[0]["lr"])
-        loss.backward()
-        opt.step()
-
-    stats = task.train_step(pair_batch(), {"model": opt}, contextlib.nullcontext, backward, step=5)
-    assert seen == [pytest.approx(0.06)] and opt.param_groups[0]["lr"] == 0.1
-    assert stats["lr_factor"] == pytest.approx(0.6)
-
-
 def test_frozen_backbone_layers_do_not_move_until_they_thaw():
     model = make_model().train()
-    task = RPNTask(model, freeze_backbone_steps=2, freeze_layers=["conv1", "conv2"])
+    task = RPNTask(model)
+    hook = FreezeBackbone(steps=2, layers=["conv1", "conv2"])
+    trainer = SimpleNamespace(modules=task.modules(), task=task, step=0)
+    hook.register(trainer)
     opt = torch.optim.SGD(task.param_groups()["model"], lr=0.01)
 
     def backward(loss, name):
         loss.backward()
         opt.step()
 
+    def step(t):
+        trainer.step = t
+        hook.before_step()
+        task.train_step(pair_batch(), {"model": opt}, contextlib.nullcontext, backward, step=t)
+
     before = {k: v.clone() for k, v in model.state_dict().items()}
-    task.train_step(pair_batch(), {"model": opt}, contextlib.nullcontext, backward, step=0)
+    step(0)
     after = model.state_dict()
     for k in before:
         moved = not torch.equal(before[k], after[k])
         # frozen: weights and BN statistics fixed; everything else trains
         assert moved == (not k.startswith(("backbone.conv1", "backbone.conv2"))), k
     assert not model.backbone.conv1.training and model.backbone.conv3.training
-    task.train_step(pair_batch(), {"model": opt}, contextlib.nullcontext, backward, step=2)
+    step(2)
     assert model.backbone.conv1.training and all(p.requires_grad for p in model.parameters())
     assert not torch.equal(model.backbone.conv1[0].weight, before["backbone.conv1.0.weight"])
-    with pytest.raises(ValueError, match="conv9"):
-        RPNTask(model, freeze_layers=["conv9"])
+    with pytest.raises(ConfigError, match="conv9"):
+        FreezeBackbone(steps=2, layers=["conv9"]).register(trainer)
 
 
 def test_unknown_positive_weighting_is_refused():

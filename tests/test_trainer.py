@@ -7,8 +7,11 @@ import pytest
 import torch
 
 from conftest import PYTHON, ROOT, compose_train
-from siamtrack.cli.train import build_trainer
+from siamtrack.engine.build import build_trainer, compose_train_config
 from siamtrack.engine.checkpoint import CheckpointError, find_latest, load_checkpoint
+from siamtrack.engine.hooks import Hook
+from siamtrack.engine.schedules import cosine, exponential, with_warmup
+from siamtrack.engine.settings import ConfigError
 from siamtrack.engine.tasks import NonFiniteLossError
 
 
@@ -69,8 +72,45 @@ def test_adamw_with_decoupled_decay_and_unknown_optimiser_refused(tmp_path):
     assert [g["weight_decay"] for g in opt.param_groups] == [pytest.approx(1e-2), 0.0]  # no decay on BN/bias
     trainer.fit()
     assert trainer.schedulers["model"].get_last_lr()[0] == pytest.approx(1e-4)
-    with pytest.raises(ValueError, match="optim.name='adam'; expected one of"):
-        build_trainer(compose_train("optim.name=adam"), tmp_path / "bad")
+    with pytest.raises(ConfigError, match=r"optim\.name is no longer a setting; use optim=sgd\|adamw"):
+        compose_train_config(["optim.name=adam"])
+    with pytest.raises(ConfigError, match=r"optim: .*Adamx"):
+        build_trainer(compose_train("optim._target_=torch.optim.Adamx"), tmp_path / "bad")
+    with pytest.raises(ConfigError, match=r"optim: got an unexpected keyword argument 'momentum'"):
+        build_trainer(compose_train("optim=adamw", "+optim.momentum=0.9"), tmp_path / "bad")
+
+
+class RecordLR(Hook):
+    """A hook from config (trainer.hooks): the rate each step trains at."""
+
+    def __init__(self):
+        self.seen = []
+
+    def before_step(self):
+        self.seen.append(self.trainer.optimizers["model"].param_groups[0]["lr"])
+
+
+def test_schedules_warm_up_and_cosine():
+    ramp = with_warmup(lambda t: 1.0, warmup_steps=10, warmup_start=0.2)
+    assert [ramp(0), ramp(5), ramp(10)] == [pytest.approx(0.2), pytest.approx(0.6), 1.0]
+    decay = exponential(4, lr=0.01, lr_end=0.0001)
+    assert [decay(t) for t in (0, 2, 4, 9)] == [1.0, pytest.approx(0.1), pytest.approx(0.01), pytest.approx(0.01)]
+    half = cosine(4, lr=0.01, lr_end=0.0001)
+    assert [half(t) for t in (0, 2, 4)] == [1.0, pytest.approx(0.505), pytest.approx(0.01)]
+    with pytest.raises(ConfigError, match=r"schedule\.warmup_start=0 must be a finite number > 0"):
+        with_warmup(decay, 3, 0)
+
+
+def test_a_hook_from_config_sees_the_configured_schedule(tmp_path):
+    trainer = build_trainer(compose_train("trainer.max_steps=4", "optim.lr=0.01", "optim.lr_end=0.0001",
+                                          "schedule=cosine", "schedule.warmup_steps=2", "schedule.warmup_start=0.5",
+                                          "data.val=null", "trainer.hooks=[{_target_:test_trainer.RecordLR}]"),
+                            tmp_path)
+    (hook,) = [h for h in trainer.hooks if isinstance(h, RecordLR)]
+    trainer.fit()
+    expected = [0.01 * cosine(4, 0.01, 0.0001)(t) * w for t, w in enumerate((0.5, 0.75, 1.0, 1.0))]
+    assert hook.seen == pytest.approx(expected, rel=1e-12)
+    assert trainer.schedulers["model"].get_last_lr()[0] == pytest.approx(1e-4)
 
 
 class NaNAfter(torch.utils.data.Dataset):

@@ -26,7 +26,7 @@ from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
 from conftest import PYTHON, ROOT, compose_train
-from siamtrack.cli.train import build_trainer
+from siamtrack.engine.build import build_trainer
 from siamtrack.engine.checkpoint import CheckpointError, find_latest, load_checkpoint, save_checkpoint
 from siamtrack.engine.run_lock import LOCK_FILE, RunLockError
 from siamtrack.engine.trainer import ConfigError

@@ -1,6 +1,6 @@
 # @package _global_
 # SiamRPN's training recipe on the synthetic generator:  siamtrack-train experiment=siamrpn
-#   [trainer.init_from=runs/<siamfc run>/checkpoints/step_XXXXXXXX.pt  model.task.freeze_backbone_steps=100]
+#   [trainer.init_from=runs/<siamfc run>/checkpoints/step_XXXXXXXX.pt  model.hooks.freeze_backbone.steps=100]
 # (scripts/compare_rpn_siamfc.py measures it against SiamFC.)
 defaults:
   - override /model: siamrpn

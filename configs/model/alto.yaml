@@ -9,7 +9,7 @@ defaults:
 family: alto
 export_module: generator   # the checkpointed network siamtrack-export turns into the bundle
 task:
-  _target_: siamtrack.engine.tasks_alto.AltoTask
+  _target_: siamtrack.engine.tasks.alto.AltoTask
   _partial_: true
   discriminator:
     _target_: siamtrack.models.discriminator.PatchDiscriminator
@@ -27,5 +27,8 @@ task:
   patch_resolution: null  # side D sees (null: patch_size)
   d_steps: 1              # D updates per batch
   g_steps: 1              # G updates per batch
-  adv_start: 0            # step from which the adversarial term enters L_G
   family: ${model.family}
+hooks:
+  adv_start:              # the adversarial term enters L_G from this step on (D trains from step 0)
+    _target_: siamtrack.engine.hooks.AdversarialStart
+    step: 0

@@ -23,7 +23,7 @@ net:
     out_scale: -0.001
     learn_bias: true
 task:
-  _target_: siamtrack.engine.tasks_scoremap.EnsembleTask
+  _target_: siamtrack.engine.tasks.scoremap.EnsembleTask
   _partial_: true
   radius: 16.0
   separate_optimizers: true   # one SGD per net ("sn", "dn"), each on its own loss

@@ -20,7 +20,7 @@ net:
   layers: null              # null: the backbone's last two feature_info entries (conv2, conv5)
   weights: [0.5, 0.5]       # fusion weights (shallow, deep) on the logit maps, in the exported graph
 task:
-  _target_: siamtrack.engine.tasks_scoremap.FusionTask
+  _target_: siamtrack.engine.tasks.scoremap.FusionTask
   _partial_: true
   radius: 16.0              # same R in pixels: 4|u-c| <= R on the stride-4 map, 8|u-c| <= R on stride 8
   loss_weights: [1.0, 1.0]  # (shallow, deep) weights of the two balanced losses

@@ -18,7 +18,7 @@ net:
     out_scale: 1.0e-4
     learn_bias: true
 task:
-  _target_: siamtrack.engine.tasks.ScoreMapTask
+  _target_: siamtrack.engine.tasks.scoremap.ScoreMapTask
   _partial_: true
   radius: 16.0              # positive radius in search-crop pixels (2 cells at stride 8)
   family: ${model.family}

@@ -22,7 +22,7 @@ net:
     rounding: exact       # exact: w = stride*scale/sqrt(ratio) | pysot: pysot's integer shapes
                           # (int(sqrt(stride^2/ratio)), int(ws*ratio)) * scale, as its weights expect
 task:
-  _target_: siamtrack.engine.tasks_rpn.RPNTask
+  _target_: siamtrack.engine.tasks.rpn.RPNTask
   _partial_: true
   assign:
     _target_: siamtrack.targets.anchors.AssignConfig
@@ -40,11 +40,13 @@ task:
   sigma: 3.0              # smooth-L1 sigma: quadratic for |x| < 1 / sigma^2
   positive_weighting: batch  # batch: every positive anchor weighs the same | pair: every pair's
                           # positives weigh the same in total (pysot's regression normalisation)
-  warmup_steps: 0         # linear LR warm-up on top of the optimiser's decay
-  warmup_start: 0.1       # LR multiplier at step 0 of the warm-up
-  freeze_backbone_steps: 0  # steps with freeze_layers frozen (useful with pretrained weights)
-  freeze_layers: null     # backbone attributes, e.g. [conv1, conv2, conv3]; null: the whole backbone
   family: ${model.family}
+# Training hooks of this family's recipe (LR warm-up: schedule.warmup_steps / schedule.warmup_start).
+hooks:
+  freeze_backbone:        # pysot's staged training: the backbone frozen first (useful with pretrained weights)
+    _target_: siamtrack.engine.hooks.FreezeBackbone
+    steps: 0              # steps with the layers frozen (0: none)
+    layers: null          # backbone attributes, e.g. [conv1, conv2, conv3]; null: the whole backbone
 # Written into the exported bundle; the runtime reads them from there.
 input:
   layout: NCHW

@@ -15,3 +15,5 @@ progress: true
 images_every: 500
 nonfinite: stop        # stop | skip (drop the step's update, count it)
 max_nonfinite: 5       # with skip: stop after this many non-finite steps in a row
+ema: null             # e.g. 0.999: validate and export an exponential moving average of the weights
+hooks: []             # more hooks, each {_target_: a siamtrack.engine.hooks.Hook subclass, its arguments}

@@ -39,7 +39,7 @@ def bench_data(cfg) -> dict[str, float]:
     from omegaconf import OmegaConf
     from torch.utils.data import DataLoader
 
-    from siamtrack.cli.train import build_trainer
+    from siamtrack.engine.build import build_trainer
 
     opts = cfg.cli
     pairs, steps, e2e_steps = int(opts.pairs), int(opts.steps), int(opts.e2e_steps)

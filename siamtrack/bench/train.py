@@ -43,7 +43,7 @@ def variants_for(precisions: list[str], memory_formats: list[bool], device: str)
 
 
 def _trainer(cfg, precision: str, channels_last: bool, run_dir: str):
-    from siamtrack.cli.train import build_trainer
+    from siamtrack.engine.build import build_trainer
 
     variant = copy.deepcopy(cfg)
     OmegaConf.update(variant, "trainer.precision", precision)

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Callable
 
 import hydra
 
-#: Where the Hydra configs live: ``$SIAMTRACK_CONFIG_DIR`` or the repository's ``configs/``.
-CONFIG_DIR = os.environ.get("SIAMTRACK_CONFIG_DIR") or str(Path(__file__).resolve().parents[2] / "configs")
+from siamtrack.configs import CONFIG_DIR
 
 
 def run_hydra(task: Callable, config_name: str) -> None:

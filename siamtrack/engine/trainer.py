@@ -1,17 +1,19 @@
-"""The one training loop every family plugs into through a :class:`~siamtrack.engine.tasks.Task`."""
+"""The one training loop every family plugs into through a :class:`~siamtrack.engine.tasks.Task`.
+
+The loop itself is small: a step of the task, the schedules, the step count.
+Everything else (run-folder lock, resume, non-finite policy, logging,
+validation, images, checkpoints, signals, and any hook from config) is a
+:class:`~siamtrack.engine.hooks.Hook`.
+"""
 
 from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
 import platform
-import signal
-import threading
-import time
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -19,18 +21,23 @@ import torch
 from torch.utils.data import DataLoader, Dataset
 from tqdm import tqdm
 
+import siamtrack
 from siamtrack.data.synthetic import worker_init
-from siamtrack.engine.distributed import DistInfo, max_parameter_divergence
 from siamtrack.engine.checkpoint import (checkpoint_path, find_latest, init_from_checkpoint, load_checkpoint,
                                         save_checkpoint)
-from siamtrack.engine.run_lock import acquire_run_lock, release_run_lock, remove_stale_temporaries
+from siamtrack.engine.distributed import DistInfo
+from siamtrack.engine.hooks import NONFINITE_POLICIES, Hook, check_ema_decay, default_hooks
 from siamtrack.engine.sampler import StepBatchSampler
-import siamtrack
-from siamtrack.engine.tasks import NonFiniteLossError, Task, exponential_lr
+from siamtrack.engine.schedules import Multiplier
+from siamtrack.engine.settings import ConfigError, check_choice, check_int, check_number
+from siamtrack.engine.tasks.base import NonFiniteLossError, Task
 
 PRECISIONS = ("fp32", "bf16", "fp16")
-NONFINITE_POLICIES = ("stop", "skip")
-OPTIMIZERS = ("sgd", "adamw")
+
+#: ``factory(param_groups) -> optimizer``: a ``torch.optim`` class with its settings bound (``configs/optim/``).
+OptimizerFactory = Callable[[list[dict[str, Any]]], torch.optim.Optimizer]
+#: ``factory(total_steps) -> multiplier``: a schedule of :mod:`siamtrack.engine.schedules` with its settings bound.
+ScheduleFactory = Callable[[int], Multiplier]
 
 
 def package_versions() -> dict[str, str]:
@@ -48,59 +55,6 @@ class _NullWriter:
 
     def __getattr__(self, _name):
         return lambda *args, **kwargs: None
-
-
-class Interrupted(SystemExit):
-    """Raised after SIGINT/SIGTERM once the checkpoint is safely written."""
-
-
-class ConfigError(ValueError):
-    """A run setting has the wrong type or range; the message names the setting."""
-
-
-def _is_int(value: Any) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-
-
-def check_int(value: Any, name: str, minimum: int) -> int:
-    """``value`` if it is an integer ``>= minimum``, else :class:`ConfigError` naming ``name``."""
-    if not _is_int(value) or value < minimum:
-        need = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
-        raise ConfigError(f"{name}={value!r} must be {need}")
-    return value
-
-
-def check_number(value: Any, name: str, low: float | None = None, high: float | None = None,
-                 low_open: bool = False) -> float:
-    """``value`` as a float if it is a finite number in the range, else :class:`ConfigError` naming ``name``."""
-    ok = _is_number(value) and (low is None or (value > low if low_open else value >= low)) \
-        and (high is None or value <= high)
-    if not ok:
-        bounds = ("" if low is None else f" {'>' if low_open else '>='} {low}") + \
-                 ("" if high is None else f"{' and' if low is not None else ''} <= {high}")
-        raise ConfigError(f"{name}={value!r} must be a finite number{bounds}")
-    return float(value)
-
-
-def check_choice(value: Any, name: str, choices: Sequence[str]) -> str:
-    """``value`` if it is one of ``choices``, else :class:`ConfigError` naming ``name``."""
-    if value not in choices:
-        raise ConfigError(f"{name}={value!r}; expected one of {tuple(choices)}")
-    return value
-
-
-def from_settings(cls, values: Mapping[str, Any], group: str):
-    """``cls(**values)`` for a settings dataclass, refusing keys it does not have (named as ``group.key``)."""
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise ConfigError(f"{', '.join(f'{group}.{k}' for k in unknown)}: not a {group} setting; "
-                          f"known: {sorted(known)}")
-    return cls(**dict(values))
 
 
 @dataclass
@@ -128,6 +82,14 @@ class TrainerConfig:
         nonfinite: On a NaN/inf loss: ``stop`` (raise, naming the step) or
             ``skip`` (drop that step's update, count it, go on).
         max_nonfinite: With ``skip``, stop after this many non-finite steps in a row.
+        ema: Decay of an exponential moving average of the trained network's
+            weights (:class:`~siamtrack.engine.hooks.EMA`), e.g. 0.999;
+            ``None`` or 0: off. When on, validation runs on the average and
+            ``siamtrack-export`` exports it.
+
+    ``trainer.hooks`` (a list of ``_target_`` entries, each a
+    :class:`~siamtrack.engine.hooks.Hook`) is read by the composition root,
+    :func:`siamtrack.engine.build.build_trainer`.
     """
 
     max_steps: int = 3000
@@ -147,6 +109,7 @@ class TrainerConfig:
     images_every: int = 500
     nonfinite: str = "stop"
     max_nonfinite: int = 5
+    ema: float | None = None
 
     def __post_init__(self) -> None:
         """Type and range checks, so a bad value fails before anything is built, naming the setting.
@@ -179,31 +142,8 @@ class TrainerConfig:
             raise ConfigError(f"trainer.init_prefixes={prefixes!r} must be a list of name prefixes, "
                               "e.g. [backbone.]")
         self.init_prefixes = tuple(prefixes)
-
-
-@dataclass
-class OptimConfig:
-    """An optimiser with SiamFC's log-spaced decay from ``lr`` to ``lr_end`` over the run.
-
-    ``name``: ``sgd`` (SiamFC's; uses ``momentum``) or ``adamw`` (decoupled
-    weight decay, torch's default betas; ``configs/optim/adamw.yaml``).
-    Weight decay applies to conv/linear weights only (not to biases and BN
-    parameters), the usual practice; SiamFC's paper applies it to all.
-    """
-
-    name: str = "sgd"
-    lr: float = 1e-2
-    lr_end: float = 1e-5
-    momentum: float = 0.9
-    weight_decay: float = 5e-4
-
-    def __post_init__(self) -> None:
-        """Type and range checks naming the setting (:class:`ConfigError`)."""
-        check_choice(self.name, "optim.name", OPTIMIZERS)
-        check_number(self.lr, "optim.lr", 0.0, low_open=True)
-        check_number(self.lr_end, "optim.lr_end", 0.0, low_open=True)
-        check_number(self.momentum, "optim.momentum", 0.0, 1.0)
-        check_number(self.weight_decay, "optim.weight_decay", 0.0)
+        if self.ema is not None:
+            check_ema_decay(self.ema, allow_off=True)
 
 
 def resolve_device(name: str) -> torch.device:
@@ -213,27 +153,53 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
+
+
+def weight_decay_groups(params: Sequence[torch.nn.Parameter]) -> list[dict[str, Any]]:
+    """Two parameter groups: conv/linear weights (``ndim > 1``) with the optimiser's weight decay, the rest without.
+
+    Biases and BatchNorm parameters get no decay, the usual practice (SiamFC's paper decays all).
+    """
+    return [{"params": [p for p in params if p.ndim > 1]},
+            {"params": [p for p in params if p.ndim <= 1], "weight_decay": 0.0}]
+
+
 class Trainer:
-    """Runs a task's steps with optimisers, schedule, precision, checkpoints and logging.
+    """Runs a task's steps with optimisers, schedule and precision; hooks do everything else.
 
     Args:
         task: What to train and how its loss is computed.
         train_set: Map-style dataset of training pairs.
         val_set: Fixed held-out pairs (rendered once and kept in memory).
-        cfg: Loop settings.
-        optim: Optimiser settings.
+        cfg: Loop settings; they also configure the built-in hooks
+            (:func:`~siamtrack.engine.hooks.default_hooks`).
+        optimizer: ``factory(param_groups)``, called once per entry of
+            :meth:`Task.param_groups <siamtrack.engine.tasks.Task.param_groups>`
+            with :func:`weight_decay_groups`.
+        schedule: ``factory(total_steps) -> multiplier``; every optimiser's
+            rate is its base rate times ``multiplier(step)``.
         run_dir: Folder for ``checkpoints/`` and ``tb/``.
         config: The resolved run configuration, stored in every checkpoint.
         seed: Seed of the batch order.
         dist: This process's place in a DDP job (default: single process). Each
             rank takes ``batch_size / world_size`` samples of every global batch;
             only rank 0 logs and writes checkpoints.
+        hooks: Hooks beyond the built-in ones (EMA, staged training, hooks from config).
+
+    Attributes:
+        step: Steps done so far.
+        batch: The current step's inputs on the device (for hooks).
+        stats: The last step's statistics.
+        step_skipped: Whether the last step was undone by the non-finite policy.
+        metrics: Validation metrics before (``initial``) and after (``final``) training.
+        checkpoint: The newest checkpoint written (``checkpoint_step``: its step).
+        completed: Whether :meth:`fit` ran to ``max_steps``.
     """
 
     def __init__(self, task: Task, train_set: Dataset, val_set: Dataset | None, cfg: TrainerConfig,
-                 optim: OptimConfig, run_dir: str | Path, config: dict[str, Any], seed: int = 0,
-                 dist: DistInfo | None = None):
-        self.task, self.train_set, self.cfg, self.optim_cfg = task, train_set, cfg, optim
+                 optimizer: OptimizerFactory, schedule: ScheduleFactory, run_dir: str | Path,
+                 config: dict[str, Any], seed: int = 0, dist: DistInfo | None = None, hooks: Sequence[Hook] = ()):
+        self.task, self.train_set, self.cfg = task, train_set, cfg
         self.run_dir, self.config, self.seed = Path(run_dir), config, seed
         self.dist = dist or DistInfo()
         self.device = resolve_device(cfg.device)
@@ -251,27 +217,28 @@ class Trainer:
 
             ids = [self.device.index] if self.device.type == "cuda" else None
             task.wrap_modules(lambda m: DDP(m, device_ids=ids))
-        self.optimizers = {name: self._build_optimizer(params) for name, params in task.param_groups().items()}
-        decay = exponential_lr(optim.lr, optim.lr_end, cfg.max_steps)
-        self.schedulers = {n: torch.optim.lr_scheduler.LambdaLR(o, decay) for n, o in self.optimizers.items()}
+        self.optimizers = {name: optimizer(weight_decay_groups(params))
+                           for name, params in task.param_groups().items()}
+        multiplier = schedule(cfg.max_steps)
+        self.schedulers = {n: torch.optim.lr_scheduler.LambdaLR(o, multiplier) for n, o in self.optimizers.items()}
         self.scaler = torch.amp.GradScaler("cuda") if cfg.precision == "fp16" else None
         self.val_batches = self._cache_val(val_set)
         self.step = 0
         self.skipped_steps = 0
+        self.batch: dict[str, torch.Tensor] = {}
+        self.stats: dict[str, float] = {}
+        self.step_skipped = False
+        self.grad_norms: dict[str, float] = {}
+        self.metrics: dict[str, dict[str, float]] = {}
+        self.checkpoint: Path | None = None
+        self.checkpoint_step: int | None = None
+        self.completed = False
         self._writer = None
-        self._stop_signal: int | None = None
-        self._last_grad_norm: dict[str, float] = {}
+        self.hooks = sorted([*default_hooks(cfg), *hooks], key=lambda h: h.priority)
+        for hook in self.hooks:
+            hook.register(self)
 
     # ----------------------------------------------------------------- set-up
-    def _build_optimizer(self, params: list[torch.nn.Parameter]) -> torch.optim.Optimizer:
-        decay = [p for p in params if p.ndim > 1]
-        no_decay = [p for p in params if p.ndim <= 1]
-        groups = [{"params": decay, "weight_decay": self.optim_cfg.weight_decay},
-                  {"params": no_decay, "weight_decay": 0.0}]
-        if self.optim_cfg.name == "adamw":
-            return torch.optim.AdamW(groups, lr=self.optim_cfg.lr)
-        return torch.optim.SGD(groups, lr=self.optim_cfg.lr, momentum=self.optim_cfg.momentum)
-
     def _cache_val(self, val_set: Dataset | None) -> list[dict[str, torch.Tensor]]:
         if val_set is None or len(val_set) == 0:
             return []
@@ -303,13 +270,14 @@ class Trainer:
             loss.backward()
         # clip_grad_norm_ with an infinite bound only measures: the norm is logged either way.
         norm = torch.nn.utils.clip_grad_norm_(params, self.cfg.grad_clip or float("inf"))
-        self._last_grad_norm[name] = float(norm)
+        self.grad_norms[name] = float(norm)
         if self.scaler is not None:
             self.scaler.step(opt)
             self.scaler.update()
         else:
             opt.step()
 
+    # ---------------------------------------------------------------- output
     @property
     def writer(self):
         """TensorBoard writer, created on first use (rank 0 only; other ranks get a no-op)."""
@@ -321,10 +289,29 @@ class Trainer:
             self._writer = SummaryWriter(str(self.run_dir / "tb"))
         return self._writer
 
+    def close_writer(self) -> None:
+        """Flush and close the TensorBoard writer (a later write opens a new one)."""
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+
+    @staticmethod
+    def log(text: str) -> None:
+        """Print a line without breaking the progress bar."""
+        tqdm.write(text)
+
+    def write_run_info(self) -> None:
+        """``run_info.json``: seed, package versions and the resolved config of this run (rank 0)."""
+        if not self.dist.is_main:
+            return
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        info = {"seed": self.seed, "versions": package_versions(), "config": self.config}
+        (self.run_dir / "run_info.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
+
     # ------------------------------------------------------------ checkpoints
     def state(self) -> dict[str, Any]:
-        """Plain-data training state (what a checkpoint holds)."""
-        return {
+        """Plain-data training state (what a checkpoint holds), hooks' additions included."""
+        payload = {
             "step": self.step,
             "family": self.task.family,
             "modules": {n: m.state_dict() for n, m in self.modules.items()},
@@ -336,11 +323,17 @@ class Trainer:
             "skipped_steps": self.skipped_steps,
             "versions": package_versions(),
         }
+        for hook in self.hooks:
+            hook.save_state(payload)
+        return payload
 
     def save(self) -> Path:
         """Write ``checkpoints/step_<step>.pt`` atomically (rank 0 only) and return its path."""
         path = checkpoint_path(self.run_dir / "checkpoints", self.step)
-        return save_checkpoint(path, self.state()) if self.dist.is_main else path
+        if self.dist.is_main:
+            save_checkpoint(path, self.state())
+        self.checkpoint, self.checkpoint_step = path, self.step
+        return path
 
     def load(self, path: str | Path) -> None:
         """Restore everything :meth:`state` saved."""
@@ -356,6 +349,8 @@ class Trainer:
         torch.set_rng_state(data["rng_torch"].cpu())
         self.step = int(data["step"])
         self.skipped_steps = int(data.get("skipped_steps", 0))
+        for hook in self.hooks:
+            hook.load_state(data)
 
     def maybe_init(self) -> None:
         """Apply ``trainer.init_from``: copy the ``init_prefixes`` weights of another run's checkpoint."""
@@ -381,209 +376,111 @@ class Trainer:
         return True
 
     # ------------------------------------------------------------- validation
+    @contextlib.contextmanager
+    def evaluating(self):
+        """Networks in eval mode under every hook's :meth:`~siamtrack.engine.hooks.Hook.evaluation_weights`."""
+        for m in self.modules.values():
+            m.eval()
+        try:
+            with contextlib.ExitStack() as stack:
+                for hook in self.hooks:
+                    stack.enter_context(hook.evaluation_weights())
+                yield
+        finally:
+            for m in self.modules.values():
+                m.train()
+
     def validate(self) -> dict[str, float]:
         """Average the task's per-sample validation values over the held-out pairs."""
         if not self.val_batches:
             return {}
-        modules = self.modules.values()
-        for m in modules:
-            m.eval()
         sums: dict[str, float] = {}
         count = 0
-        with torch.no_grad(), self.autocast():
+        with self.evaluating(), torch.no_grad(), self.autocast():
             for batch in self.val_batches:
                 for k, v in self.task.validate(batch).items():
                     sums[k] = sums.get(k, 0.0) + float(v.float().sum())
                 count += batch["search"].shape[0]
-        for m in modules:
-            m.train()
         return {k: v / count for k, v in sums.items()}
 
-    def _log_val(self, metrics: dict[str, float], bar: tqdm | None) -> None:
-        if not self.dist.is_main:
-            return
-        text = ", ".join(f"{k} {v:.4g}" for k, v in metrics.items())
-        (bar.write if bar is not None else print)(f"val @ step {self.step}: {text}")
-        for k, v in metrics.items():
-            self.writer.add_scalar(f"val/{k}", v, self.step)
-
-    def _log_images(self) -> None:
+    def log_images(self) -> None:
+        """The task's images of the first validation batch to TensorBoard (rank 0)."""
         if not self.val_batches or not self.dist.is_main:
             return
-        for m in self.modules.values():
-            m.eval()
-        for tag, img in self.task.images(self.val_batches[0]).items():
-            self.writer.add_images(f"images/{tag}", img.float().cpu(), self.step)
-        for m in self.modules.values():
-            m.train()
+        with self.evaluating():
+            for tag, img in self.task.images(self.val_batches[0]).items():
+                self.writer.add_images(f"images/{tag}", img.float().cpu(), self.step)
 
-    # ------------------------------------------------------------- run info
-    def write_run_info(self) -> None:
-        """``run_info.json``: seed, package versions and the resolved config of this run."""
-        if not self.dist.is_main:
-            return
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        info = {"seed": self.seed, "versions": package_versions(), "config": self.config}
-        (self.run_dir / "run_info.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
-
-    @contextlib.contextmanager
-    def _graceful_signals(self):
-        """Turn SIGINT/SIGTERM into 'checkpoint after this step, then exit'."""
-        if threading.current_thread() is not threading.main_thread():
-            yield
-            return
-
-        def request_stop(signum, _frame):
-            self._stop_signal = signum
-
-        previous = {sig: signal.signal(sig, request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
-        try:
-            yield
-        finally:
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
-
-    def _snapshot_buffers(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
-        """``(buffer, copy)`` for every buffer of every network (BatchNorm statistics, counters, ...)."""
-        return [(buf, buf.detach().clone()) for module in self.modules.values() for buf in module.buffers()]
-
-    def _train_one(self, batch: dict[str, torch.Tensor], consecutive_bad: int) -> tuple[dict[str, float], int]:
-        """One step with the non-finite policy applied; returns (stats, consecutive non-finite count).
-
-        Under ``skip`` a skipped step leaves the networks as they were: the
-        forward pass that found the bad loss has already folded the batch into
-        BatchNorm's running statistics (NaN for a NaN batch), so every buffer is
-        restored from a copy taken before it. The loss is checked before any
-        optimiser steps, so parameters and optimiser state have not moved
-        (ALTO's D step precedes G's loss: a batch whose D loss is finite but G
-        loss is not still updates D).
-        """
-        saved = self._snapshot_buffers() if self.cfg.nonfinite == "skip" else None
-        try:
-            stats = self.task.train_step(batch, self.optimizers, self.autocast, self._backward, self.step)
-        except NonFiniteLossError as exc:
-            if saved is None:
-                raise
-            with torch.no_grad():
-                for buf, copy in saved:
-                    buf.copy_(copy)
-            consecutive_bad += 1
-            self.skipped_steps += 1
-            for opt in self.optimizers.values():
-                opt.zero_grad(set_to_none=True)
-            if consecutive_bad >= self.cfg.max_nonfinite:
-                raise NonFiniteLossError(f"{consecutive_bad} non-finite steps in a row (trainer.max_nonfinite="
-                                         f"{self.cfg.max_nonfinite}); last: {exc}") from exc
-            return {"skipped": 1.0}, consecutive_bad
-        return stats, 0
-
+    # ------------------------------------------------------------------- loop
     def train_step(self, batch: dict[str, torch.Tensor]) -> dict[str, float]:
         """One optimisation step on a :meth:`to_device` batch, outside :meth:`fit`.
 
         What ``siamtrack-bench`` times: the task's forward, backward and
         optimiser step at the configured precision and memory format; no
-        logging, no schedule step, no non-finite policy, ``self.step`` unchanged.
+        hooks, no schedule step, ``self.step`` unchanged.
         """
         for module in self.modules.values():
             module.train()
         return self.task.train_step(batch, self.optimizers, self.autocast, self._backward, self.step)
 
-    # ------------------------------------------------------------------- loop
     def fit(self) -> dict[str, Any]:
         """Train to ``max_steps`` and return the validation metrics before and after.
 
-        The run folder is locked for this process first (rank 0; see
-        :mod:`siamtrack.engine.run_lock`) and temporaries of a killed
-        checkpoint write are removed.
+        Returns:
+            ``initial`` and ``final`` validation metrics, the final ``checkpoint``
+            path, ``step`` and ``skipped_steps``.
 
         Raises:
             NonFiniteLossError: when a loss is NaN/inf (nothing is saved for that step).
             RunLockError: when another live process trains in the same run folder.
             CheckpointError: when a checkpoint to write holds NaN/inf (nothing is written).
+            Interrupted: after SIGINT/SIGTERM, once that step's checkpoint is written.
         """
-        took_lock = self.dist.is_main and acquire_run_lock(self.run_dir)
-        try:
-            return self._fit()
-        finally:
-            if took_lock:
-                release_run_lock(self.run_dir)
-
-    def _fit(self) -> dict[str, Any]:
-        if self.dist.is_main:
-            removed = remove_stale_temporaries(self.run_dir / "checkpoints")
-            if removed:
-                print(f"removed {removed} stale temporary file(s) of an interrupted checkpoint write from "
-                      f"{self.run_dir / 'checkpoints'}")
-        if not self.maybe_resume():  # a resumed run has its own weights; init_from only starts a run
-            self.maybe_init()
-        self.write_run_info()
-        cfg = self.cfg
+        self.completed = False
         for m in self.modules.values():
             m.train()
-        initial = self.validate()
-        if initial:
-            self._log_val(initial, None)
-        sampler = StepBatchSampler(len(self.train_set), cfg.batch_size, self.seed, self.step, cfg.max_steps,
+        with contextlib.ExitStack() as running:
+            for hook in self.hooks:  # set-up in order, undone in reverse, also after an error
+                hook.before_train()
+                running.callback(hook.after_train)
+            self._loop()
+            self.completed = True
+        return {"initial": self.metrics.get("initial", {}), "final": self.metrics.get("final", {}),
+                "checkpoint": str(self.checkpoint), "step": self.step, "skipped_steps": self.skipped_steps}
+
+    def _loader(self) -> DataLoader:
+        sampler = StepBatchSampler(len(self.train_set), self.cfg.batch_size, self.seed, self.step, self.cfg.max_steps,
                                    rank=self.dist.rank, world_size=self.dist.world_size,
                                    with_progress=bool(getattr(self.train_set, "wants_progress", False)))
-        loader = DataLoader(self.train_set, batch_sampler=sampler, num_workers=cfg.num_workers,
-                            worker_init_fn=worker_init if cfg.num_workers else None,
-                            # fork after cv2/OpenMP thread pools exist can deadlock the worker
-                            multiprocessing_context="spawn" if cfg.num_workers else None,
-                            pin_memory=self.device.type == "cuda")
-        bar = tqdm(total=cfg.max_steps, initial=self.step, disable=not (cfg.progress and self.dist.is_main),
-                   dynamic_ncols=True,
-                   desc=f"train {self.task.family}")
-        try:
-            with self._graceful_signals():
-                final_path = self._loop(loader, bar)
-            final = self.validate()
-            if final:
-                self._log_val(final, bar)
-            if self.dist.distributed:
-                divergence = max_parameter_divergence(self.modules)
-                if self.dist.is_main:
-                    bar.write(f"DDP replicas agree: max |w - w_rank0| = {divergence:.3g} over "
-                              f"{self.dist.world_size} ranks")
-        finally:
-            bar.close()
-            if self._writer is not None:
-                self._writer.close()
-        return {"initial": initial, "final": final, "checkpoint": str(final_path), "step": self.step,
-                "skipped_steps": self.skipped_steps}
+        workers = self.cfg.num_workers
+        return DataLoader(self.train_set, batch_sampler=sampler, num_workers=workers,
+                          worker_init_fn=worker_init if workers else None,
+                          # fork after cv2/OpenMP thread pools exist can deadlock the worker
+                          multiprocessing_context="spawn" if workers else None,
+                          pin_memory=self.device.type == "cuda")
 
-    def _loop(self, loader: DataLoader, bar: tqdm) -> Path:
-        """The step loop; returns the final checkpoint's path."""
-        cfg = self.cfg
-        rate, last, consecutive_bad = None, time.perf_counter(), 0
-        for batch in loader:
-            stats, consecutive_bad = self._train_one(self.to_device(batch), consecutive_bad)
+    def _loop(self) -> None:
+        for batch in self._loader():
+            self.batch = self.to_device(batch)
+            self._call("before_step")
+            try:
+                self.stats = self.task.train_step(self.batch, self.optimizers, self.autocast, self._backward,
+                                                  self.step)
+                self.step_skipped = False
+            except NonFiniteLossError as error:
+                self.stats, self.step_skipped = self._on_nonfinite(error), True
             for sched in self.schedulers.values():
                 sched.step()
             self.step += 1
-            now = time.perf_counter()
-            inst = cfg.batch_size / max(now - last, 1e-9)  # global pairs/s
-            rate, last = (inst if rate is None else 0.9 * rate + 0.1 * inst), now
-            lr = self.schedulers[next(iter(self.schedulers))].get_last_lr()[0]
-            bar.update(1)
-            bar.set_postfix(loss=f"{stats.get('loss', float('nan')):.4f}", lr=f"{lr:.2e}", pairs_s=f"{rate:.1f}")
-            if cfg.log_every and self.step % cfg.log_every == 0:
-                for k, v in stats.items():
-                    self.writer.add_scalar(f"train/{k}", v, self.step)
-                for k, v in self._last_grad_norm.items():
-                    self.writer.add_scalar(f"train/grad_norm_{k}", v, self.step)
-                self.writer.add_scalar("train/lr", lr, self.step)
-                self.writer.add_scalar("train/pairs_per_s", rate, self.step)
-                self.writer.add_scalar("train/skipped_steps", self.skipped_steps, self.step)
-            if cfg.val_every and self.step % cfg.val_every == 0 and self.step < cfg.max_steps:
-                self._log_val(self.validate(), bar)
-            if cfg.images_every and self.step % cfg.images_every == 0:
-                self._log_images()
-            if cfg.ckpt_every and self.step % cfg.ckpt_every == 0 and self.step < cfg.max_steps:
-                self.save()
-            if self._stop_signal is not None:
-                path = self.save()
-                bar.write(f"{signal.Signals(self._stop_signal).name} at step {self.step}: saved {path}; "
-                          "resume with trainer.resume=auto")
-                raise Interrupted(128 + self._stop_signal)
-        return self.save()
+            self._call("after_step")
+
+    def _call(self, event: str) -> None:
+        for hook in self.hooks:
+            getattr(hook, event)()
+
+    def _on_nonfinite(self, error: NonFiniteLossError) -> dict[str, float]:
+        for hook in self.hooks:
+            stats = hook.on_nonfinite(error)
+            if stats is not None:
+                return stats
+        raise error

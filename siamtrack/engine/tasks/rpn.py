@@ -1,17 +1,14 @@
-"""SiamRPN training task: anchor targets, the RPN loss, LR warm-up and a frozen-backbone phase."""
+"""SiamRPN training task: anchor targets and the RPN loss."""
 
 from __future__ import annotations
-
-from contextlib import AbstractContextManager, contextmanager
-from typing import Callable, Iterator, Sequence
 
 import torch
 from torch import nn
 from torchvision.ops import box_convert, box_iou, nms
 from torchvision.utils import draw_bounding_boxes
 
-from siamtrack.engine.tasks import Batch, Task, _bgr_to_rgb01, _draw_boxes
-from siamtrack.losses_rpn import POSITIVE_WEIGHTINGS, REG_LOSSES, rpn_loss
+from siamtrack.engine.tasks.base import Batch, Task, bgr_to_rgb01, draw_boxes
+from siamtrack.losses.rpn import POSITIVE_WEIGHTINGS, REG_LOSSES, rpn_loss
 from siamtrack.targets.anchors import AssignConfig, anchor_deltas, assign_targets, box_seeds, decode
 
 
@@ -24,17 +21,9 @@ class RPNTask(Task):
     (:func:`box_seeds`), so a resumed run samples exactly as an uninterrupted one.
     ``batch["negative"]`` (optional ``[B]`` bool) marks negative pairs.
 
-    The learning rate and the frozen layers are pure functions of the global
-    step, applied inside :meth:`train_step`:
-
-    * warm-up: for ``t < warmup_steps`` the optimiser's rate (the trainer's
-      decay schedule) is multiplied by ``warmup_start + (1 − warmup_start) · t / warmup_steps``
-      for that step only;
-    * frozen backbone: for ``t < freeze_backbone_steps`` the layers in
-      ``freeze_layers`` (backbone attribute names; ``None`` = the whole
-      backbone) get ``requires_grad = False`` and eval-mode BatchNorm, as pysot
-      does before it starts training its backbone. Their parameters stay in
-      the optimiser; with no gradient SGD leaves them (and their momentum) alone.
+    pysot's learning-rate warm-up and frozen-backbone phase are not task code:
+    ``schedule.warmup_steps`` (:mod:`siamtrack.engine.schedules`) and the
+    :class:`~siamtrack.engine.hooks.FreezeBackbone` hook (``model.hooks.freeze_backbone``).
 
     Args:
         model: A :class:`~siamtrack.models.siamrpn.SiamRPN`.
@@ -44,11 +33,7 @@ class RPNTask(Task):
         sigma: Smooth-L1 σ.
         positive_weighting: ``batch`` (every positive anchor weighs the same) or
             ``pair`` (every pair's positives weigh the same in total), see
-            :data:`siamtrack.losses_rpn.POSITIVE_WEIGHTINGS`.
-        warmup_steps: Steps of linear LR warm-up (0: none).
-        warmup_start: LR multiplier at step 0 of the warm-up.
-        freeze_backbone_steps: Steps with the frozen layers frozen (0: none).
-        freeze_layers: Backbone attributes to freeze, e.g. ``["conv1", "conv2", "conv3"]``.
+            :data:`siamtrack.losses.rpn.POSITIVE_WEIGHTINGS`.
         family: Family name recorded in checkpoints and bundles.
     """
 
@@ -56,38 +41,21 @@ class RPNTask(Task):
 
     def __init__(self, model: nn.Module, assign: AssignConfig | None = None, reg_weight: float = 1.2,
                  reg_loss: str = "smooth_l1", sigma: float = 3.0, positive_weighting: str = "batch",
-                 warmup_steps: int = 0, warmup_start: float = 0.1,
-                 freeze_backbone_steps: int = 0, freeze_layers: Sequence[str] | None = None,
                  family: str = "siamrpn"):
         if reg_loss not in REG_LOSSES:
             raise ValueError(f"reg_loss={reg_loss!r}; expected one of {REG_LOSSES}")
         if positive_weighting not in POSITIVE_WEIGHTINGS:
             raise ValueError(f"positive_weighting={positive_weighting!r}; expected one of {POSITIVE_WEIGHTINGS}")
-        if not 0.0 < warmup_start <= 1.0:
-            raise ValueError(f"warmup_start must lie in (0, 1], got {warmup_start}")
         self.model = model
         # Cached: a DDP wrapper (Task.wrap_modules) hides the model's attributes.
         self.anchor_gen, self.stride = model.anchors, model.total_stride
         self.assign = assign or AssignConfig()
         self.reg_weight, self.reg_loss, self.sigma = float(reg_weight), reg_loss, float(sigma)
         self.positive_weighting = positive_weighting
-        self.warmup_steps, self.warmup_start = int(warmup_steps), float(warmup_start)
-        self.freeze_backbone_steps = int(freeze_backbone_steps)
-        backbone = model.backbone
-        names = list(freeze_layers) if freeze_layers is not None else None
-        missing = [n for n in names or [] if not isinstance(getattr(backbone, n, None), nn.Module)]
-        if missing:
-            raise ValueError(f"freeze_layers {missing} are not modules of {type(backbone).__name__}")
-        self._frozen_modules = [getattr(backbone, n) for n in names] if names is not None else [backbone]
         self.family = family
 
     def modules(self) -> dict[str, nn.Module]:
         return {"model": self.model}
-
-    def param_groups(self) -> dict[str, list[nn.Parameter]]:
-        # Every parameter, frozen or not: the freeze is temporary, so frozen layers must
-        # already be in the optimiser when they thaw.
-        return {"model": list(self.model.parameters())}
 
     # ---------------------------------------------------------------- targets
     def targets(self, cls: torch.Tensor, batch: Batch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -119,30 +87,6 @@ class RPNTask(Task):
         return loss, {"loss": loss.item(), "cls_loss": cls_loss.item(), "reg_loss": reg_loss.item(),
                       "num_pos": float((labels == 1).sum()), "num_neg": float((labels == 0).sum())}
 
-    # ------------------------------------------------------- schedule hooks
-    def lr_factor(self, step: int) -> float:
-        """Warm-up multiplier of the learning rate at global ``step`` (1 after the warm-up)."""
-        if step >= self.warmup_steps:
-            return 1.0
-        return self.warmup_start + (1.0 - self.warmup_start) * step / self.warmup_steps
-
-    def set_frozen(self, frozen: bool) -> None:
-        """Freeze (no gradient, BN statistics fixed) or thaw the configured backbone layers."""
-        for module in self._frozen_modules:
-            module.requires_grad_(not frozen)
-            module.train(not frozen and self.model.training)
-
-    def train_step(self, batch: Batch, optimizers: dict[str, torch.optim.Optimizer],
-                   autocast: Callable[[], AbstractContextManager], backward: Callable[[torch.Tensor, str], None],
-                   step: int) -> dict[str, float]:
-        if self.freeze_backbone_steps:
-            self.set_frozen(step < self.freeze_backbone_steps)
-        factor = self.lr_factor(step)
-        with _scaled_lr(optimizers.values(), factor):
-            stats = super().train_step(batch, optimizers, autocast, backward, step)
-        stats["lr_factor"] = factor
-        return stats
-
     # ------------------------------------------------------------ evaluation
     @torch.no_grad()
     def validate(self, batch: Batch) -> dict[str, torch.Tensor]:
@@ -171,13 +115,13 @@ class RPNTask(Task):
         anchors = self.anchor_gen.grid(cls.shape[-1], x.shape[-1] / 2.0, cls.device)
         boxes, scores = _top_boxes(cls.float(), loc.float(), anchors, 3, nms_iou=0.5)
         s = x.shape[-1]
-        search = _draw_boxes(_bgr_to_rgb01(x), batch["box"][:n])
+        search = draw_boxes(bgr_to_rgb01(x), batch["box"][:n])
         drawn = []
         for img, b, sc in zip(search, boxes, scores):
             xyxy = box_convert(b[sc >= 0], "cxcywh", "xyxy").clamp(0, s)
             drawn.append(draw_bounding_boxes((img * 255).to(torch.uint8).cpu(), xyxy.cpu(), colors="red",
                                              width=1).float().div(255))
-        exemplar = torch.nn.functional.pad(_bgr_to_rgb01(z), [0, s - z.shape[-1], 0, s - z.shape[-2]])
+        exemplar = torch.nn.functional.pad(bgr_to_rgb01(z), [0, s - z.shape[-1], 0, s - z.shape[-2]])
         return {"pairs": torch.cat([exemplar.cpu(), torch.stack(drawn)], 3)}
 
 
@@ -207,17 +151,3 @@ def _top_boxes(cls: torch.Tensor, loc: torch.Tensor, anchors: torch.Tensor, top:
         out_boxes[i, :len(keep)] = boxes[i, keep]
         out_scores[i, :len(keep)] = fg[i, keep]
     return out_boxes, out_scores
-
-
-@contextmanager
-def _scaled_lr(optimizers, factor: float) -> Iterator[None]:
-    """Multiply every group's ``lr`` by ``factor`` for the enclosed step, then restore it exactly."""
-    groups = [g for opt in optimizers for g in opt.param_groups]
-    saved = [g["lr"] for g in groups]
-    for g in groups:
-        g["lr"] = g["lr"] * factor
-    try:
-        yield
-    finally:
-        for g, lr in zip(groups, saved):
-            g["lr"] = lr

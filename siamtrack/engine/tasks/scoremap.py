@@ -1,10 +1,11 @@
-"""Tasks for score-map families with several trained maps: the SN−DN ensemble and coarse-fine fusion.
+"""Score-map tasks: SiamFC's balanced logistic loss on one map, and on several (ensemble, fusion).
 
-Both models return ``(response, map_1, map_2)`` from ``forward(z, x)``:
-``response`` is what the exported search graph hands the tracker (validation
-locates its peak the same way), and each further map is trained with
-SiamFC's labels and balanced logistic loss at its own stride. The label,
-weight and loss code is SiamFC's; only the list of terms differs.
+:class:`ScoreMapTask` trains a ``forward(z, x) -> [B, 1, R, R]`` network with
+SiamFC's labels and loss. The multi-map models return ``(response, map_1,
+map_2)`` from ``forward(z, x)``: ``response`` is what the exported search graph
+hands the tracker (validation locates its peak the same way), and each further
+map is trained with SiamFC's labels and balanced logistic loss at its own
+stride. The label, weight and loss code is SiamFC's; only the list of terms differs.
 """
 
 from __future__ import annotations
@@ -14,11 +15,91 @@ from dataclasses import dataclass
 from typing import Callable, Sequence
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
-from siamtrack.engine.tasks import Batch, ScoreMapTask, Task, check_finite, response_peaks
+from siamtrack.engine.tasks.base import Batch, Task, bgr_to_rgb01, check_finite, draw_boxes
 from siamtrack.losses import balanced_logistic_loss
 from siamtrack.targets.score_maps import balanced_weights, inverted_labels, score_map_labels
+
+
+def response_peaks(logits: torch.Tensor, search_size: int, stride: int, upsample: int = 16) -> torch.Tensor:
+    """Search-crop position of each response's peak, located as the tracker does.
+
+    The map is upsampled ``upsample``× bicubically (align_corners=False, like
+    cv2.resize); upsampled cell ``i`` maps to ``S/2 + (i − (R·up − 1)/2) · stride / up``.
+
+    Args:
+        logits: ``[B, 1, R, R]`` responses.
+
+    Returns:
+        ``[B, 2]`` peak ``(x, y)`` in search-crop pixels.
+    """
+    r = logits.shape[-1]
+    up = F.interpolate(logits.float(), size=(r * upsample, r * upsample), mode="bicubic", align_corners=False)
+    idx = up.flatten(1).argmax(1)
+    n = r * upsample
+    iy, ix = idx // n, idx % n
+    centre = (n - 1) / 2.0
+    return torch.stack([ix, iy], 1).float().sub(centre).mul(stride / upsample).add(search_size / 2.0)
+
+
+class ScoreMapTask(Task):
+    """SiamFC-family training: balanced logistic loss on a score map.
+
+    Args:
+        model: Network with ``forward(z, x) -> [B, 1, R, R]`` and ``total_stride``.
+        radius: Positive radius in search-crop pixels (SiamFC: 16).
+    """
+
+    family = "siamfc"
+
+    def __init__(self, model: nn.Module, radius: float = 16.0, family: str = "siamfc"):
+        self.model = model
+        self.stride = model.total_stride  # cached: a DDP wrapper hides model attributes
+        self.radius = float(radius)
+        self.family = family
+
+    def modules(self) -> dict[str, nn.Module]:
+        return {"model": self.model}
+
+    def _targets(self, logits: torch.Tensor, batch: Batch) -> tuple[torch.Tensor, torch.Tensor]:
+        labels = score_map_labels(batch["box"], logits.shape[-1], batch["search"].shape[-1], self.stride,
+                                  self.radius)
+        return labels, balanced_weights(labels)
+
+    def step(self, batch: Batch) -> tuple[torch.Tensor, dict[str, float]]:
+        logits = self.model(batch["exemplar"], batch["search"])
+        labels, weights = self._targets(logits, batch)
+        loss = balanced_logistic_loss(logits, labels, weights)
+        return loss, {"loss": loss.item()}
+
+    @torch.no_grad()
+    def validate(self, batch: Batch) -> dict[str, torch.Tensor]:
+        logits = self.model(batch["exemplar"], batch["search"])
+        labels, weights = self._targets(logits, batch)
+        peaks = response_peaks(logits, batch["search"].shape[-1], self.stride)
+        centres = batch["box"][:, :2] + batch["box"][:, 2:] / 2
+        err = (peaks - centres).norm(dim=1)
+        loss = F.binary_cross_entropy_with_logits(logits.float(), labels, reduction="none")
+        return {"peak_error_px": err, "within_radius": (err <= self.radius).float(),
+                "loss": (loss * weights).flatten(1).sum(1)}
+
+    @torch.no_grad()
+    def images(self, batch: Batch) -> dict[str, torch.Tensor]:
+        n = min(4, batch["search"].shape[0])
+        z, x, box = batch["exemplar"][:n].float(), batch["search"][:n].float(), batch["box"][:n]
+        logits = self.model(z, x).float()
+        labels, _ = self._targets(logits, {"box": box, "search": x})
+        s = x.shape[-1]
+        resp = F.interpolate(torch.sigmoid(logits), size=(s, s), mode="bilinear", align_corners=False)
+        lab = F.interpolate(labels, size=(s, s), mode="nearest")
+        # Response as grey, positive label region tinted red: a person sees whether the peak is inside.
+        heat = torch.cat([torch.maximum(resp, 0.6 * lab), resp, resp], 1)
+        search = bgr_to_rgb01(x)
+        search = draw_boxes(search, box)
+        exemplar = F.pad(bgr_to_rgb01(z), [0, s - z.shape[-1], 0, s - z.shape[-2]])
+        return {"pairs": torch.cat([exemplar, search, heat], 3)}
 
 
 @dataclass(frozen=True)

@@ -22,9 +22,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from siamtrack.engine.tasks import Batch, ScoreMapTask, Task, _bgr_to_rgb01, check_finite
+from siamtrack.engine.tasks.base import Batch, Task, bgr_to_rgb01, check_finite
+from siamtrack.engine.tasks.scoremap import ScoreMapTask
 from siamtrack.losses import balanced_logistic_loss
-from siamtrack.losses_gan import discriminator_loss, generator_adversarial_loss, soft_location_mse, weighted_mean
+from siamtrack.losses.gan import discriminator_loss, generator_adversarial_loss, soft_location_mse, weighted_mean
 from siamtrack.targets.score_maps import balanced_weights, cell_positions, score_map_labels
 
 REAL_SOURCES = ("search", "exemplar")
@@ -152,8 +153,11 @@ class AltoTask(Task):
         patch_resolution: Side D sees (default ``patch_size``).
         d_steps: D updates per batch (0: D frozen).
         g_steps: G updates per batch (0: only D trains, e.g. to warm it up).
-        adv_start: Global step from which the adversarial term enters ``L_G``
-            (D trains from step 0, so G meets a D that already knows something).
+
+    Attributes:
+        adversarial: Whether ``L_G`` has its adversarial term this step (the
+            :class:`~siamtrack.engine.hooks.AdversarialStart` hook switches it
+            on from ``model.hooks.adv_start.step``).
     """
 
     family = "alto"
@@ -161,7 +165,7 @@ class AltoTask(Task):
     def __init__(self, model: nn.Module, discriminator: nn.Module, radius: float = 16.0, family: str = "alto",
                  temperature: float = 1.0, adv_weight: float = 1.0, mse_weight: float = 1.0,
                  logistic_weight: float = 1.0, real: str = "search", patch_size: float = 127,
-                 patch_resolution: int | None = None, d_steps: int = 1, g_steps: int = 1, adv_start: int = 0):
+                 patch_resolution: int | None = None, d_steps: int = 1, g_steps: int = 1):
         if real not in REAL_SOURCES:
             raise ValueError(f"real={real!r}; expected one of {REAL_SOURCES}")
         if d_steps < 0 or g_steps < 0 or d_steps + g_steps == 0:
@@ -180,7 +184,8 @@ class AltoTask(Task):
         self.real = real
         self.patch_size = float(patch_size)
         self.patch_resolution = int(patch_resolution or round(patch_size))
-        self.d_steps, self.g_steps, self.adv_start = int(d_steps), int(g_steps), int(adv_start)
+        self.d_steps, self.g_steps = int(d_steps), int(g_steps)
+        self.adversarial = True
         # Validation and the response images are SiamFC's (same figures for both families); they
         # run without gradients, so the unwrapped G serves even when the trainer wraps it in DDP.
         self._tracking = ScoreMapTask(model, radius=radius, family=family)
@@ -221,12 +226,12 @@ class AltoTask(Task):
         logits = self.discriminator(torch.cat([real, fake]))
         return logits[: real.shape[0]], logits[real.shape[0]:]
 
-    def generator_objective(self, gen: Generated, batch: Batch, step: int) -> tuple[torch.Tensor, dict[str, float]]:
+    def generator_objective(self, gen: Generated, batch: Batch) -> tuple[torch.Tensor, dict[str, float]]:
         """``L_G`` and its parts for one :meth:`generate` output (nothing is stepped here).
 
         Returns:
             ``(scalar L_G, stats)``; the adversarial term is left out (and D not
-            run) while its weight is 0 or ``step < adv_start``.
+            run) while its weight is 0 or :attr:`adversarial` is off.
         """
         labels = score_map_labels(batch["box"], gen.logits.shape[-1], batch["search"].shape[-1], self.stride,
                                   self.radius)
@@ -234,7 +239,7 @@ class AltoTask(Task):
         mse = soft_location_mse(gen.location, gen.centre, self.stride, gen.weight)
         loss = self.logistic_weight * logistic + self.mse_weight * mse
         stats = {"loss_g_logistic": logistic.item(), "loss_g_mse": mse.item()}
-        adv_weight = self.adv_weight if step >= self.adv_start else 0.0
+        adv_weight = self.adv_weight if self.adversarial else 0.0
         if adv_weight > 0:
             _, fake_logits = self.judge(gen.real, gen.fake)
             adv = generator_adversarial_loss(fake_logits, gen.weight)
@@ -277,7 +282,7 @@ class AltoTask(Task):
             with autocast():
                 if i > 0:
                     gen = self.generate(batch)
-                loss_g, g_stats = self.generator_objective(gen, batch, step)
+                loss_g, g_stats = self.generator_objective(gen, batch)
             check_finite(loss_g, step)
             optimizers["generator"].zero_grad(set_to_none=True)
             backward(loss_g, "generator")
@@ -305,5 +310,5 @@ class AltoTask(Task):
         small = {k: v[:n] for k, v in batch.items()}
         gen = self.generate(small)
         return {**self._tracking.images(small),
-                "real_fake": torch.cat([_bgr_to_rgb01(gen.real), _bgr_to_rgb01(gen.fake)], 3)}
+                "real_fake": torch.cat([bgr_to_rgb01(gen.real), bgr_to_rgb01(gen.fake)], 3)}
 

@@ -1,4 +1,4 @@
-"""Losses, computed outside the models (DESIGN.md: the model returns predictions only)."""
+"""SiamFC's balanced logistic loss (eq. 3.3–3.4)."""
 
 from __future__ import annotations
 

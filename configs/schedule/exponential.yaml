@@ -1,0 +1,9 @@
+# SiamFC's schedule (the default): the rate falls log-linearly from optim.lr to optim.lr_end over
+# trainer.max_steps. Every schedule takes a linear warm-up on top of its decay:
+#   siamtrack-train schedule.warmup_steps=200 [schedule.warmup_start=0.1]
+_target_: siamtrack.engine.schedules.exponential
+_partial_: true           # the trainer passes total_steps (trainer.max_steps)
+lr: ${optim.lr}
+lr_end: ${optim.lr_end}
+warmup_steps: 0           # steps of linear warm-up (0: none)
+warmup_start: 0.1         # rate multiplier at step 0 of the warm-up

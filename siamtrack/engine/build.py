@@ -1,0 +1,371 @@
+"""The composition root: a composed training config → model, task, data, optimiser, schedule, hooks, trainer.
+
+Everything that turns the user's own composed config into objects happens
+here (Hydra ``instantiate`` on the user's config is the user's code choice;
+configs loaded from checkpoints never come here, see
+:mod:`siamtrack.models.registry`). ``siamtrack-train``, ``siamtrack-bench`` and
+the ``scripts/compare_*.py`` comparisons all build through it;
+:func:`train_export_evaluate` is the compose → fit → export → evaluate
+pipeline the comparisons share.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import json
+import math
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from hydra.errors import InstantiationException
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from siamtrack.configs import compose_config
+from siamtrack.engine.distributed import init_distributed
+from siamtrack.engine.hooks import EMA, Hook
+from siamtrack.engine.settings import ConfigError, check_int, check_number, from_settings
+from siamtrack.engine.trainer import OptimizerFactory, ScheduleFactory, Trainer, TrainerConfig, resolve_device
+from siamtrack.models.backbones.base import Backbone
+
+__all__ = ["MOVED_KEYS", "RunRecord", "build_trainer", "check_data_geometry", "check_moved_keys",
+           "check_response_size", "compose_train_config", "optimizer_factory", "schedule_factory",
+           "train_export_evaluate"]
+
+#: Settings that moved (issue 25) → where they are now. Passing an old one fails naming the new one.
+MOVED_KEYS = {
+    "model.task.warmup_steps": "schedule.warmup_steps",
+    "model.task.warmup_start": "schedule.warmup_start",
+    "model.task.freeze_backbone_steps": "model.hooks.freeze_backbone.steps",
+    "model.task.freeze_layers": "model.hooks.freeze_backbone.layers",
+    "model.task.adv_start": "model.hooks.adv_start.step",
+    "optim.name": "optim=sgd|adamw (a file of configs/optim/), or optim._target_=torch.optim.<Class>",
+}
+
+
+def _moved(key: str) -> ConfigError:
+    return ConfigError(f"{key} is no longer a setting; use {MOVED_KEYS[key]} instead")
+
+
+def check_moved_keys(overrides: Sequence[str] = (), cfg: DictConfig | None = None) -> None:
+    """Refuse a setting of :data:`MOVED_KEYS`, given as a Hydra override or present in a composed ``cfg``.
+
+    Raises:
+        ConfigError: naming the old key and its new place.
+    """
+    for override in overrides:
+        if "=" in override and not override.startswith("-"):
+            key = override.split("=", 1)[0].lstrip("+~")
+            if key in MOVED_KEYS:
+                raise _moved(key)
+    for key in MOVED_KEYS if cfg is not None else ():
+        if OmegaConf.select(cfg, key, default=None) is not None:
+            raise _moved(key)
+
+
+def compose_train_config(overrides: Sequence[str] = ()) -> DictConfig:
+    """``configs/train.yaml`` composed with ``overrides``, after :func:`check_moved_keys`."""
+    check_moved_keys(overrides)
+    return compose_config("train", overrides)
+
+
+def check_data_geometry(data: Any) -> tuple[int, int]:
+    """``(exemplar_size, search_size)`` of ``cfg.data`` after type and range checks.
+
+    Raises:
+        ConfigError: naming ``data.exemplar_size`` / ``data.search_size`` / ``data.context``.
+    """
+    exemplar = check_int(data.get("exemplar_size"), "data.exemplar_size", 1)
+    search = check_int(data.get("search_size"), "data.search_size", 1)
+    if search <= exemplar:
+        raise ConfigError(f"data.search_size={search} must exceed data.exemplar_size={exemplar} (the search "
+                          "crop holds the exemplar plus the area searched around it)")
+    if data.get("context") is not None:
+        check_number(data.get("context"), "data.context", 0.0, low_open=True)
+    return exemplar, search
+
+
+def check_response_size(model: torch.nn.Module, exemplar: int, search: int) -> int:
+    """The network's score-map side for these crops; :class:`ConfigError` unless it is at least 1.
+
+    Also refuses an exemplar smaller than a backbone's receptive field (no feature map at all).
+    """
+    for backbone in (m for m in model.modules() if isinstance(m, Backbone)):
+        side = backbone.feature_size(exemplar)
+        if side < 1:
+            raise ConfigError(f"data.exemplar_size={exemplar} is too small for {type(backbone).__name__}: its "
+                              f"feature map would have side {side}; use a larger exemplar crop")
+    try:
+        size = int(model.response_size(exemplar, search))
+    except (ValueError, RuntimeError, ZeroDivisionError) as exc:
+        raise ConfigError(f"data.exemplar_size={exemplar} / data.search_size={search} do not fit the network "
+                          f"({exc})") from exc
+    if size < 1:
+        raise ConfigError(f"data.exemplar_size={exemplar} and data.search_size={search} give a score map of side "
+                          f"{size} on this network (stride {model.total_stride}); make the search crop larger")
+    return size
+
+
+def _partial(node: dict[str, Any], where: str) -> functools.partial:
+    """``instantiate(node)`` as a factory, a failure named as ``where``."""
+    if not isinstance(node.get("_target_"), str):
+        raise ConfigError(f"{where}._target_ is missing: it names the callable, e.g. torch.optim.SGD")
+    try:
+        return instantiate(node, _partial_=True)
+    except InstantiationException as exc:
+        raise ConfigError(f"{where}: {exc}") from exc
+
+
+def optimizer_factory(optim: Mapping[str, Any]) -> OptimizerFactory:
+    """The ``optim`` config (``configs/optim/*.yaml``) as ``factory(param_groups) -> torch.optim.Optimizer``.
+
+    Every key but ``_target_``, ``_partial_`` and ``lr_end`` (the schedule's final
+    rate) is an argument of the optimiser class.
+
+    Raises:
+        ConfigError: naming ``optim.<key>`` for a bad value, an argument the
+            class does not take, or a ``_target_`` that is no optimiser.
+    """
+    node = OmegaConf.to_container(optim, resolve=True) if isinstance(optim, DictConfig) else dict(optim)
+    for key in ("lr", "lr_end"):
+        check_number(node.get(key), f"optim.{key}", 0.0, low_open=True)
+    if "momentum" in node:
+        check_number(node["momentum"], "optim.momentum", 0.0, 1.0)
+    if "weight_decay" in node:
+        check_number(node["weight_decay"], "optim.weight_decay", 0.0)
+    node.pop("lr_end")
+    factory = _partial(node, "optim")
+    if not (inspect.isclass(factory.func) and issubclass(factory.func, torch.optim.Optimizer)):
+        raise ConfigError(f"optim._target_={node['_target_']!r} is not a torch.optim.Optimizer class")
+    try:
+        inspect.signature(factory.func).bind([], **factory.keywords)
+    except TypeError as exc:
+        raise ConfigError(f"optim: {exc}; the keys of optim other than lr_end are arguments of "
+                          f"{node['_target_']}") from exc
+    return factory
+
+
+def schedule_factory(schedule: Mapping[str, Any], max_steps: int) -> ScheduleFactory:
+    """The ``schedule`` config (``configs/schedule/*.yaml``) as ``factory(total_steps) -> multiplier``.
+
+    It is called once with ``max_steps`` here, so a bad setting fails before anything is built.
+
+    Raises:
+        ConfigError: naming ``schedule.<key>``.
+    """
+    node = OmegaConf.to_container(schedule, resolve=True) if isinstance(schedule, DictConfig) else dict(schedule)
+    factory = _partial(node, "schedule")
+    try:
+        factory(max_steps)
+    except TypeError as exc:
+        raise ConfigError(f"schedule: {exc} ({node['_target_']} takes total_steps and its settings)") from exc
+    return factory
+
+
+def _hook(node: Any, where: str) -> Hook:
+    if not isinstance(node, dict) or not isinstance(node.get("_target_"), str):
+        raise ConfigError(f"{where} must be a mapping with a _target_ naming a siamtrack.engine.hooks.Hook class")
+    try:
+        hook = instantiate(node)
+    except InstantiationException as exc:
+        raise ConfigError(f"{where}: {exc}") from exc
+    if not isinstance(hook, Hook):
+        raise ConfigError(f"{where}._target_={node['_target_']!r} builds a {type(hook).__name__}, "
+                          "not a siamtrack.engine.hooks.Hook")
+    return hook
+
+
+def build_hooks(cfg: DictConfig, trainer_cfg: TrainerConfig, trainer_hooks: Any) -> list[Hook]:
+    """The run's hooks beyond the built-in ones.
+
+    In order: the family recipe's ``model.hooks`` (a mapping, e.g. SiamRPN's
+    ``freeze_backbone``), the user's ``trainer.hooks`` (a list) and the
+    :class:`~siamtrack.engine.hooks.EMA` of ``trainer.ema`` on the network
+    ``model.export_module``. The trainer orders them by priority.
+    """
+    family = cfg.model.get("hooks") or {}
+    family = OmegaConf.to_container(family, resolve=True) if isinstance(family, DictConfig) else family
+    if not isinstance(family, dict):
+        raise ConfigError("model.hooks must be a mapping of name -> {_target_: ..., ...}")
+    if not isinstance(trainer_hooks, list):
+        raise ConfigError("trainer.hooks must be a list of {_target_: ..., ...} entries")
+    hooks = [_hook(node, f"model.hooks.{name}") for name, node in family.items()]
+    hooks += [_hook(node, f"trainer.hooks[{i}]") for i, node in enumerate(trainer_hooks)]
+    if trainer_cfg.ema:
+        hooks.append(EMA(trainer_cfg.ema, module=cfg.model.get("export_module", "model")))
+    return hooks
+
+
+def build_trainer(cfg: DictConfig, run_dir: str | Path) -> Trainer:
+    """Assemble model, task, data, optimiser, schedule, hooks and trainer from a composed config.
+
+    Settings are checked first (moved keys, types and ranges of ``trainer.*``,
+    ``optim.*``, ``schedule.*`` and the data crop sizes, then the network's
+    score size), so a bad value fails naming itself before any data is built.
+    Under ``torchrun`` this joins the process group first; every rank builds
+    the same initial weights from ``cfg.seed`` (DDP also broadcasts rank 0's).
+
+    Raises:
+        ConfigError: naming the setting.
+    """
+    check_moved_keys(cfg=cfg)
+    settings = OmegaConf.to_container(cfg.trainer, resolve=True)
+    trainer_hooks = settings.pop("hooks", None) or []
+    trainer_cfg = from_settings(TrainerConfig, settings, "trainer")
+    optimizer = optimizer_factory(cfg.optim)
+    schedule = schedule_factory(cfg.schedule, trainer_cfg.max_steps)
+    exemplar, search = check_data_geometry(cfg.data)
+    dist = init_distributed(resolve_device(trainer_cfg.device))
+    torch.manual_seed(cfg.seed)
+    model = instantiate(cfg.model.net)  # the user's own composed config, not data read from a file
+    check_response_size(model, exemplar, search)
+    task = instantiate(cfg.model.task)(model=model)
+    train_set = instantiate(cfg.data.train)
+    val_set = instantiate(cfg.data.val) if cfg.data.get("val") is not None else None
+    hooks = build_hooks(cfg, trainer_cfg, trainer_hooks)
+    return Trainer(task, train_set, val_set, trainer_cfg, optimizer, schedule, run_dir,
+                   config=OmegaConf.to_container(cfg, resolve=True), seed=cfg.seed, dist=dist, hooks=hooks)
+
+
+# ------------------------------------------------------- train → export → evaluate
+@dataclass
+class RunRecord:
+    """What :func:`train_export_evaluate` did for one configuration.
+
+    Attributes:
+        name: The run's name (its folders under ``out``).
+        overrides: The Hydra overrides it was composed with.
+        checkpoint: The final checkpoint (``None`` for a reused bundle without a record of it).
+        bundle: The exported bundle (``None`` with ``export=False``).
+        train_seconds: Wall time of ``fit`` (NaN when reused without a record).
+        initial, final: Validation metrics before and after training.
+        meta: The bundle's ``bundle.json``.
+        parity_worst_rel: Worst relative ONNX-vs-PyTorch difference of the export (``None`` when reused).
+        reused: Whether an earlier run's bundle was taken instead of training.
+        results: Benchmark name → this run's :class:`~siamtrack.eval.BenchmarkResult`.
+    """
+
+    name: str
+    overrides: list[str]
+    checkpoint: Path | None = None
+    bundle: Path | None = None
+    train_seconds: float = math.nan
+    steps: int = 0
+    initial: dict[str, float] = field(default_factory=dict)
+    final: dict[str, float] = field(default_factory=dict)
+    meta: dict[str, Any] | None = None
+    parity_worst_rel: float | None = None
+    reused: bool = False
+    results: dict[str, Any] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, Any]:
+        """The plain-data fields (what ``<bundle>.run.json`` records), without results and metadata."""
+        return {"name": self.name, "overrides": self.overrides, "checkpoint": _str(self.checkpoint),
+                "bundle": _str(self.bundle), "train_seconds": self.train_seconds, "steps": self.steps,
+                "initial": self.initial, "final": self.final}
+
+
+def _str(path: Path | None) -> str | None:
+    return None if path is None else str(path)
+
+
+def _reused(name: str, overrides: list[str], bundle: Path) -> RunRecord | None:
+    """The record of a bundle an earlier call exported with the same overrides; ``None`` if there is none.
+
+    Raises:
+        ConfigError: when the bundle was trained with other overrides.
+    """
+    if not (bundle / "bundle.json").is_file():
+        return None
+    meta = json.loads((bundle / "bundle.json").read_text())
+    record = bundle.parent / f"{name}.run.json"
+    legacy = bundle.parent / f"{name}.overrides.json"  # written before the run record existed
+    if record.is_file():
+        done = json.loads(record.read_text())
+    elif legacy.is_file():
+        done = {"overrides": json.loads(legacy.read_text())}
+    else:
+        print(f"[{name}] reusing {bundle} (no recorded overrides: trusting the name)", flush=True)
+        return RunRecord(name, overrides, bundle=bundle, meta=meta, reused=True)
+    if done["overrides"] != overrides:
+        raise ConfigError(f"[{name}] {bundle} was trained with {done['overrides']}, not with {overrides}; give "
+                          "this set of options its own output folder, or train it again")
+    print(f"[{name}] reusing {bundle}", flush=True)
+    checkpoint = done.get("checkpoint")
+    return RunRecord(name, overrides, checkpoint=Path(checkpoint) if checkpoint else None, bundle=bundle,
+                     train_seconds=done.get("train_seconds", math.nan), steps=done.get("steps", 0),
+                     initial=done.get("initial", {}), final=done.get("final", {}), meta=meta, reused=True)
+
+
+def train_export_evaluate(overrides: Sequence[str], out: str | Path, *, name: str,
+                          benchmarks: Mapping[str, Sequence] | None = None, export: bool = True,
+                          export_search_size: int | None = None, reuse: bool = False, threads: int | None = None,
+                          progress: bool = False) -> RunRecord:
+    """Compose ``configs/train.yaml`` with ``overrides``, train, export the checkpoint, evaluate the bundle.
+
+    The run trains in ``<out>/runs/<name>`` and is exported to
+    ``<out>/bundles/<name>`` (parity-checked,
+    :func:`siamtrack.export.bundle_from_checkpoint.export_checkpoint`), with
+    ``<out>/bundles/<name>.run.json`` recording the overrides, the checkpoint,
+    the training time and the validation metrics. With ``reuse`` a bundle
+    exported there before with the same overrides is evaluated as it is
+    (an interrupted comparison goes on from there); one trained with other
+    overrides is refused rather than silently compared.
+
+    Args:
+        overrides: Hydra overrides of the training config (e.g. ``["model=siamrpn", "trainer.max_steps=300"]``).
+        out: Output folder of the comparison.
+        name: Folder name of this run under ``out``, and its tracker name in the results.
+        benchmarks: Benchmark name → sequences to evaluate the bundle on one-pass
+            (:func:`siamtrack.eval.evaluate_trackers`); ``None``: no evaluation.
+        export: ``False``: train only (e.g. a shared pre-training stage); no bundle, no evaluation.
+        export_search_size: Search-crop side of the bundle (default: the training crop).
+        reuse: Take an earlier call's bundle (see above) instead of training.
+        threads: onnxruntime threads of the evaluated tracker (default: onnxruntime's).
+        progress: tqdm bars while evaluating (training's are ``trainer.progress``).
+
+    Raises:
+        ConfigError: for a bad or moved setting, or a reused bundle trained with other overrides.
+    """
+    out, overrides = Path(out), list(overrides)
+    bundle = out / "bundles" / name
+    record = _reused(name, overrides, bundle) if reuse and export else None
+    if record is None:
+        record = _train_and_export(name, overrides, out, bundle if export else None, export_search_size)
+    if record.bundle is not None and benchmarks:
+        from siamtrack.eval import evaluate_trackers
+        from siamtrack.runtime import load_tracker
+
+        make = functools.partial(load_tracker, record.bundle, threads=threads)
+        for bench, sequences in benchmarks.items():
+            record.results[bench] = evaluate_trackers({name: make}, sequences, progress=progress)[name]
+    return record
+
+
+def _train_and_export(name: str, overrides: list[str], out: Path, bundle: Path | None,
+                      export_search_size: int | None) -> RunRecord:
+    cfg = compose_train_config(overrides)
+    start = time.perf_counter()
+    result = build_trainer(cfg, out / "runs" / name).fit()
+    record = RunRecord(name, overrides, checkpoint=Path(result["checkpoint"]),
+                       train_seconds=time.perf_counter() - start, steps=result["step"], initial=result["initial"],
+                       final=result["final"])
+    print(f"[{name}] trained {record.steps} steps in {record.train_seconds:.0f} s; val {record.initial} -> "
+          f"{record.final}", flush=True)
+    if bundle is None:
+        return record
+    from siamtrack.export.bundle_from_checkpoint import export_checkpoint
+
+    record.bundle = bundle
+    # Before the bundle: a complete bundle always has its record.
+    bundle.parent.mkdir(parents=True, exist_ok=True)
+    (bundle.parent / f"{name}.run.json").write_text(json.dumps(record.summary(), indent=2, default=str) + "\n")
+    record.meta, report = export_checkpoint(record.checkpoint, bundle, search_size=export_search_size)
+    record.parity_worst_rel = report.worst_rel
+    print(f"[{name}] exported {bundle} (parity worst rel {report.worst_rel:.1e})", flush=True)
+    return record

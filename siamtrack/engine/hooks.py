@@ -1,0 +1,532 @@
+"""Hooks: everything the training loop does besides the step itself (detectron2's shape).
+
+:meth:`siamtrack.engine.trainer.Trainer.fit` runs::
+
+    for hook in hooks: hook.before_train()          # in priority order
+    for batch in loader:
+        for hook in hooks: hook.before_step()
+        stats = task.train_step(...)                 # NonFiniteLossError: hook.on_nonfinite(error)
+        schedules step; trainer.step += 1
+        for hook in hooks: hook.after_step()
+    for hook in reversed(hooks): hook.after_train()  # also after an error, for the hooks whose
+                                                     # before_train ran (set-up is undone in reverse)
+
+Hooks run in ascending :attr:`Hook.priority` (ties keep their order): the
+built-ins (:func:`default_hooks`) sit at the constants below, so a hook from
+config (``trainer.hooks``, ``model.hooks``; :attr:`NORMAL`) runs after the
+logging, validation and image hooks of a step and before its checkpoint. A
+hook reads and changes the run through ``self.trainer`` (set by
+:meth:`Hook.register` when the trainer is built); ``trainer.step`` is the
+number of steps done. A new hook is one class with the methods it needs,
+named in config::
+
+    trainer:
+      hooks:
+        - _target_: mypackage.hooks.StopAtLoss
+          threshold: 0.1
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+import time
+from typing import TYPE_CHECKING, Any, Iterator, Sequence
+
+import torch
+from torch import nn
+from tqdm import tqdm
+
+from siamtrack.engine.distributed import max_parameter_divergence
+from siamtrack.engine.run_lock import acquire_run_lock, release_run_lock, remove_stale_temporaries
+from siamtrack.engine.settings import ConfigError, check_choice, check_int, check_number
+from siamtrack.engine.tasks.base import NonFiniteLossError
+
+if TYPE_CHECKING:
+    from siamtrack.engine.trainer import Trainer, TrainerConfig
+
+__all__ = ["Hook", "Interrupted", "RunFolder", "ResumeOrInit", "NonFinitePolicy", "EMA", "TrainLogger",
+           "Validation", "ImageSummaries", "Checkpointer", "ReplicaCheck", "SignalHandler", "FreezeBackbone",
+           "AdversarialStart", "default_hooks", "check_ema_decay", "NONFINITE_POLICIES"]
+
+# Priorities of the built-in hooks (lower runs first; after_train runs in reverse).
+RUN_FOLDER = 0
+RESUME = 10
+NONFINITE = 20
+AVERAGE = 30
+LOGGING = 40
+REPLICAS = 45
+VALIDATION = 50
+IMAGES = 60
+NORMAL = 70
+CHECKPOINT = 80
+SIGNALS = 90
+
+NONFINITE_POLICIES = ("stop", "skip")
+
+
+class Interrupted(SystemExit):
+    """Raised after SIGINT/SIGTERM once the checkpoint is safely written (exit code ``128 + signal``)."""
+
+
+class Hook:
+    """Base class: every method does nothing; override the ones a hook needs.
+
+    Attributes:
+        priority: Place in the hook order (see the module constants).
+        trainer: The trainer, set by :meth:`register`.
+    """
+
+    priority: int = NORMAL
+    trainer: "Trainer"
+
+    def register(self, trainer: "Trainer") -> None:
+        """Called once when the trainer is built: keep it, check settings against its networks.
+
+        Raise :class:`~siamtrack.engine.settings.ConfigError` here for a bad
+        setting, so it fails before any data is rendered.
+        """
+        self.trainer = trainer
+
+    def before_train(self) -> None:
+        """Before the first step of :meth:`~siamtrack.engine.trainer.Trainer.fit`."""
+
+    def before_step(self) -> None:
+        """Before each step; ``trainer.batch`` holds the step's inputs on the device."""
+
+    def on_nonfinite(self, error: NonFiniteLossError) -> dict[str, float] | None:
+        """The step's loss was NaN/inf (no optimiser has stepped).
+
+        Returns:
+            ``None`` to let the error stop the run, or the stats to log for a
+            step the hook has undone (the first hook that returns stats wins).
+        """
+        return None
+
+    def after_step(self) -> None:
+        """After each step; ``trainer.step`` counts it, ``trainer.stats`` holds its statistics."""
+
+    def after_train(self) -> None:
+        """After the loop, also when it failed (``trainer.completed`` is then ``False``)."""
+
+    def save_state(self, payload: dict[str, Any]) -> None:
+        """Add this hook's plain data to a checkpoint ``payload`` before it is written."""
+
+    def load_state(self, payload: dict[str, Any]) -> None:
+        """Restore what :meth:`save_state` wrote, from a checkpoint being resumed."""
+
+    def evaluation_weights(self) -> contextlib.AbstractContextManager:
+        """Context during which validation and image summaries run (e.g. with averaged weights)."""
+        return contextlib.nullcontext()
+
+
+# ------------------------------------------------------------------ run set-up
+class RunFolder(Hook):
+    """Lock the run folder for this process and remove stale temporaries of killed checkpoint writes.
+
+    Rank 0 only (see :mod:`siamtrack.engine.run_lock`); the lock is given
+    back after training, however it ended.
+    """
+
+    priority = RUN_FOLDER
+
+    def __init__(self) -> None:
+        self._took_lock = False
+
+    def before_train(self) -> None:
+        trainer = self.trainer
+        if not trainer.dist.is_main:
+            return
+        self._took_lock = acquire_run_lock(trainer.run_dir)
+        folder = trainer.run_dir / "checkpoints"
+        removed = remove_stale_temporaries(folder)
+        if removed:
+            print(f"removed {removed} stale temporary file(s) of an interrupted checkpoint write from {folder}")
+
+    def after_train(self) -> None:
+        if self._took_lock:
+            release_run_lock(self.trainer.run_dir)
+            self._took_lock = False
+
+
+class ResumeOrInit(Hook):
+    """Apply ``trainer.resume`` or, when nothing was resumed, ``trainer.init_from``; then write ``run_info.json``."""
+
+    priority = RESUME
+
+    def before_train(self) -> None:
+        if not self.trainer.maybe_resume():  # a resumed run has its own weights; init_from only starts a run
+            self.trainer.maybe_init()
+        self.trainer.write_run_info()
+
+
+# -------------------------------------------------------------- step policies
+class NonFinitePolicy(Hook):
+    """``trainer.nonfinite``: ``stop`` lets a NaN/inf loss end the run; ``skip`` undoes that step and goes on.
+
+    Under ``skip`` a skipped step leaves the networks as they were: the
+    forward pass that found the bad loss has already folded the batch into
+    BatchNorm's running statistics (NaN for a NaN batch), so every buffer is
+    restored from a copy taken before the step. The loss is checked before
+    any optimiser steps, so parameters and optimiser state have not moved
+    (ALTO's D step precedes G's loss: a batch whose D loss is finite but G
+    loss is not still updates D). After ``max_nonfinite`` skipped steps in a
+    row the run stops.
+
+    Args:
+        policy: ``stop`` or ``skip``.
+        max_nonfinite: With ``skip``, stop after this many non-finite steps in a row.
+    """
+
+    priority = NONFINITE
+
+    def __init__(self, policy: str = "stop", max_nonfinite: int = 5):
+        self.policy = check_choice(policy, "trainer.nonfinite", NONFINITE_POLICIES)
+        self.max_nonfinite = check_int(max_nonfinite, "trainer.max_nonfinite", 1)
+        self.consecutive = 0
+        self._saved: list[tuple[torch.Tensor, torch.Tensor]] | None = None
+
+    def before_step(self) -> None:
+        if self.policy == "skip":
+            # (buffer, copy) for every buffer of every network (BatchNorm statistics, counters, ...)
+            self._saved = [(buf, buf.detach().clone()) for module in self.trainer.modules.values()
+                           for buf in module.buffers()]
+
+    def on_nonfinite(self, error: NonFiniteLossError) -> dict[str, float] | None:
+        if self.policy == "stop":
+            return None
+        with torch.no_grad():
+            for buf, saved in self._saved:
+                buf.copy_(saved)
+        self.consecutive += 1
+        self.trainer.skipped_steps += 1
+        for opt in self.trainer.optimizers.values():
+            opt.zero_grad(set_to_none=True)
+        if self.consecutive >= self.max_nonfinite:
+            raise NonFiniteLossError(f"{self.consecutive} non-finite steps in a row (trainer.max_nonfinite="
+                                     f"{self.max_nonfinite}); last: {error}") from error
+        return {"skipped": 1.0}
+
+    def after_step(self) -> None:
+        self._saved = None
+        if not self.trainer.step_skipped:
+            self.consecutive = 0
+
+
+def check_ema_decay(value: Any, allow_off: bool = False) -> float:
+    """``value`` as a float if it is an EMA decay in ``(0, 1)`` (or 0 with ``allow_off``), else :class:`ConfigError`."""
+    decay = check_number(value, "trainer.ema", 0.0, 1.0, low_open=not allow_off)
+    if decay >= 1.0:
+        raise ConfigError(f"trainer.ema={value!r} must be below 1 (null or 0: off)")
+    return decay
+
+
+class EMA(Hook):
+    """An exponential moving average of a network's weights (``trainer.ema``), validated and exported.
+
+    After every step that updated the weights, each parameter ``θ`` of the
+    network moves its average ``θ̄ ← d · θ̄ + (1 − d) · θ``; buffers (BatchNorm
+    statistics) are copied. The average starts as a copy of the weights the run
+    starts from. It is checkpointed as ``modules["<module>_ema"]`` (so a resumed
+    run continues it exactly), validation and image summaries run on it, and
+    ``siamtrack-export`` exports it instead of the raw weights.
+
+    Args:
+        decay: ``d`` in ``(0, 1)``, e.g. 0.999 (about the last 1000 steps).
+        module: The checkpointed network to average (the run's ``model.export_module``).
+    """
+
+    priority = AVERAGE
+
+    def __init__(self, decay: float, module: str = "model"):
+        self.decay = check_ema_decay(decay)
+        self.module = module
+        #: The average, keyed like the network's ``state_dict`` (``None`` before training starts).
+        self.average: dict[str, torch.Tensor] | None = None
+        self._restored: dict[str, torch.Tensor] | None = None
+
+    @property
+    def entry(self) -> str:
+        """Name of the average in a checkpoint's ``modules``."""
+        return f"{self.module}_ema"
+
+    def register(self, trainer: "Trainer") -> None:
+        super().register(trainer)
+        if self.module not in trainer.modules:
+            raise ConfigError(f"trainer.ema averages the network {self.module!r}, but this task trains "
+                              f"{sorted(trainer.modules)}")
+
+    def before_train(self) -> None:
+        net = self.trainer.modules[self.module]
+        self.average = {k: v.detach().clone() for k, v in net.state_dict().items()}
+        if self._restored is not None:
+            for k, v in self._restored.items():
+                self.average[k].copy_(v)
+            self._restored = None
+
+    @torch.no_grad()
+    def after_step(self) -> None:
+        if self.trainer.step_skipped:
+            return  # a skipped step changed nothing, so the average stays too
+        net = self.trainer.modules[self.module]
+        params = dict(net.named_parameters())
+        for name, value in net.state_dict().items():
+            if name in params:
+                self.average[name].lerp_(value, 1.0 - self.decay)
+            else:
+                self.average[name].copy_(value)
+
+    def save_state(self, payload: dict[str, Any]) -> None:
+        if self.average is not None:
+            payload["modules"][self.entry] = dict(self.average)
+
+    def load_state(self, payload: dict[str, Any]) -> None:
+        self._restored = payload["modules"].get(self.entry)
+        if self._restored is None:
+            print(f"note: the checkpoint has no {self.entry}; the weight average starts from its weights")
+
+    @contextlib.contextmanager
+    def evaluation_weights(self) -> Iterator[None]:
+        """The averaged weights in the network while validation runs; the trained ones back afterwards."""
+        net = self.trainer.modules[self.module]
+        trained = {k: v.clone() for k, v in net.state_dict().items()}
+        net.load_state_dict(self.average)
+        try:
+            yield
+        finally:
+            net.load_state_dict(trained)
+
+
+# ------------------------------------------------------------------- logging
+class TrainLogger(Hook):
+    """The tqdm bar (loss, lr, pairs/s) and TensorBoard scalars every ``log_every`` steps.
+
+    Scalars: ``train/<stat>`` of the task, ``train/grad_norm_<optimiser>``,
+    ``train/lr``, ``train/pairs_per_s`` (global pairs, smoothed) and ``train/skipped_steps``.
+    """
+
+    priority = LOGGING
+
+    def __init__(self, log_every: int = 10, progress: bool = True):
+        self.log_every, self.progress = log_every, progress
+        self.bar: tqdm | None = None
+        self._rate: float | None = None
+        self._last = 0.0
+
+    def before_step(self) -> None:
+        if self.bar is None:  # at the first step: after the initial validation, which is not timed
+            t = self.trainer
+            self.bar = tqdm(total=t.cfg.max_steps, initial=t.step, disable=not (self.progress and t.dist.is_main),
+                            dynamic_ncols=True, desc=f"train {t.task.family}")
+            self._last = time.perf_counter()
+
+    def after_step(self) -> None:
+        t = self.trainer
+        now = time.perf_counter()
+        inst = t.cfg.batch_size / max(now - self._last, 1e-9)  # global pairs/s
+        self._rate, self._last = (inst if self._rate is None else 0.9 * self._rate + 0.1 * inst), now
+        lr = t.schedulers[next(iter(t.schedulers))].get_last_lr()[0]
+        self.bar.update(1)
+        self.bar.set_postfix(loss=f"{t.stats.get('loss', float('nan')):.4f}", lr=f"{lr:.2e}",
+                             pairs_s=f"{self._rate:.1f}")
+        if self.log_every and t.step % self.log_every == 0:
+            for k, v in t.stats.items():
+                t.writer.add_scalar(f"train/{k}", v, t.step)
+            for k, v in t.grad_norms.items():
+                t.writer.add_scalar(f"train/grad_norm_{k}", v, t.step)
+            t.writer.add_scalar("train/lr", lr, t.step)
+            t.writer.add_scalar("train/pairs_per_s", self._rate, t.step)
+            t.writer.add_scalar("train/skipped_steps", t.skipped_steps, t.step)
+
+    def after_train(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+        self.trainer.close_writer()
+
+
+class Validation(Hook):
+    """Validate before training, every ``val_every`` steps and after training (``trainer.metrics``)."""
+
+    priority = VALIDATION
+
+    def __init__(self, val_every: int = 500):
+        self.val_every = val_every
+
+    def _run(self, key: str | None = None) -> None:
+        metrics = self.trainer.validate()
+        if key is not None:
+            self.trainer.metrics[key] = metrics
+        if metrics and self.trainer.dist.is_main:
+            self.trainer.log(f"val @ step {self.trainer.step}: " + ", ".join(f"{k} {v:.4g}"
+                                                                              for k, v in metrics.items()))
+            for k, v in metrics.items():
+                self.trainer.writer.add_scalar(f"val/{k}", v, self.trainer.step)
+
+    def before_train(self) -> None:
+        self._run("initial")
+
+    def after_step(self) -> None:
+        step = self.trainer.step
+        if self.val_every and step % self.val_every == 0 and step < self.trainer.cfg.max_steps:
+            self._run()
+
+    def after_train(self) -> None:
+        if self.trainer.completed:
+            self._run("final")
+
+
+class ImageSummaries(Hook):
+    """The task's TensorBoard images of the first validation batch every ``images_every`` steps."""
+
+    priority = IMAGES
+
+    def __init__(self, images_every: int = 500):
+        self.images_every = images_every
+
+    def after_step(self) -> None:
+        if self.images_every and self.trainer.step % self.images_every == 0:
+            self.trainer.log_images()
+
+
+class ReplicaCheck(Hook):
+    """Under DDP, after training: check (and report on rank 0) that every rank holds the same weights."""
+
+    priority = REPLICAS
+
+    def after_train(self) -> None:
+        t = self.trainer
+        if t.completed and t.dist.distributed:
+            divergence = max_parameter_divergence(t.modules)
+            if t.dist.is_main:
+                t.log(f"DDP replicas agree: max |w - w_rank0| = {divergence:.3g} over {t.dist.world_size} ranks")
+
+
+# ---------------------------------------------------------------- checkpoints
+class Checkpointer(Hook):
+    """A checkpoint every ``ckpt_every`` steps and one at the end (``trainer.checkpoint``)."""
+
+    priority = CHECKPOINT
+
+    def __init__(self, ckpt_every: int = 500):
+        self.ckpt_every = ckpt_every
+
+    def after_step(self) -> None:
+        step = self.trainer.step
+        if self.ckpt_every and step % self.ckpt_every == 0 and step < self.trainer.cfg.max_steps:
+            self.trainer.save()
+
+    def after_train(self) -> None:
+        if self.trainer.completed:
+            self.trainer.save()
+
+
+class SignalHandler(Hook):
+    """SIGINT/SIGTERM during training: finish the step, write its checkpoint, exit with ``128 + signal``.
+
+    Handlers are installed only in the main thread, for the loop, and the
+    previous ones restored afterwards.
+    """
+
+    priority = SIGNALS
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        self._previous: dict[int, Any] = {}
+
+    def _request_stop(self, signum, _frame) -> None:
+        self.received = signum
+
+    def before_train(self) -> None:
+        if threading.current_thread() is threading.main_thread():
+            self._previous = {sig: signal.signal(sig, self._request_stop) for sig in self.SIGNALS}
+
+    def after_step(self) -> None:
+        if self.received is None:
+            return
+        t = self.trainer
+        path = t.checkpoint if t.checkpoint_step == t.step else t.save()
+        t.log(f"{signal.Signals(self.received).name} at step {t.step}: saved {path}; resume with trainer.resume=auto")
+        raise Interrupted(128 + self.received)
+
+    def after_train(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous = {}
+
+
+def default_hooks(cfg: "TrainerConfig") -> list[Hook]:
+    """The hooks every run has, from its ``trainer.*`` settings."""
+    return [RunFolder(), ResumeOrInit(), NonFinitePolicy(cfg.nonfinite, cfg.max_nonfinite),
+            TrainLogger(cfg.log_every, cfg.progress), Validation(cfg.val_every), ImageSummaries(cfg.images_every),
+            ReplicaCheck(), Checkpointer(cfg.ckpt_every), SignalHandler()]
+
+
+# -------------------------------------------------------- staged training
+class FreezeBackbone(Hook):
+    """Backbone layers frozen for the first ``steps`` steps, as pysot does before training its backbone.
+
+    While frozen the layers get ``requires_grad = False`` and eval-mode
+    BatchNorm (fixed statistics); from step ``steps`` on they train. Their
+    parameters stay in the optimiser (the task's parameter groups are read
+    while nothing is frozen), and with no gradient SGD and AdamW leave them
+    and their momentum alone. The state is a function of the step, so a
+    resumed run freezes exactly as an uninterrupted one.
+
+    Args:
+        steps: Steps with the layers frozen (0: none), e.g. with ``trainer.init_from`` a trained backbone.
+        layers: Attribute names on the backbone, e.g. ``[conv1, conv2, conv3]``; ``None``: the whole backbone.
+        module: The checkpointed network whose ``backbone`` is frozen.
+    """
+
+    def __init__(self, steps: int = 0, layers: Sequence[str] | None = None, module: str = "model"):
+        self.steps = check_int(steps, "freeze_backbone.steps", 0)
+        self.layers = list(layers) if layers is not None else None
+        self.module = module
+        self._frozen: list[nn.Module] = []
+
+    def register(self, trainer: "Trainer") -> None:
+        super().register(trainer)
+        net = trainer.modules.get(self.module)
+        backbone = getattr(net, "backbone", None)
+        if not isinstance(backbone, nn.Module):
+            raise ConfigError(f"FreezeBackbone: the network {self.module!r} of this task ({trainer.task.family}) "
+                              "has no .backbone to freeze")
+        missing = [n for n in self.layers or [] if not isinstance(getattr(backbone, n, None), nn.Module)]
+        if missing:
+            raise ConfigError(f"FreezeBackbone: layers {missing} are not modules of {type(backbone).__name__} "
+                              f"(it has {[n for n, _ in backbone.named_children()]})")
+        self._frozen = [getattr(backbone, n) for n in self.layers] if self.layers is not None else [backbone]
+
+    def set_frozen(self, frozen: bool) -> None:
+        """Freeze (no gradient, BN statistics fixed) or thaw the configured layers."""
+        training = self.trainer.modules[self.module].training
+        for module in self._frozen:
+            module.requires_grad_(not frozen)
+            module.train(not frozen and training)
+
+    def before_step(self) -> None:
+        if self.steps:
+            self.set_frozen(self.trainer.step < self.steps)
+
+
+class AdversarialStart(Hook):
+    """ALTO: the adversarial term enters ``L_G`` from step ``step`` on (D trains from step 0).
+
+    Sets the task's ``adversarial`` switch before every step, so G meets a D
+    that already knows something; a function of the step, hence resumable.
+    """
+
+    def __init__(self, step: int = 0):
+        self.step = check_int(step, "adv_start.step", 0)
+
+    def register(self, trainer: "Trainer") -> None:
+        super().register(trainer)
+        if not hasattr(trainer.task, "adversarial"):
+            raise ConfigError(f"AdversarialStart needs a task with an adversarial term (ALTO); "
+                              f"{trainer.task.family}'s task has none")
+
+    def before_step(self) -> None:
+        self.trainer.task.adversarial = self.trainer.step >= self.step
