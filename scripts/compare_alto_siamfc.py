@@ -1,6 +1,6 @@
 """ALTO vs SiamFC on the same budget, the same synthetic pairs and the same benchmark.
 
-Both runs go through :func:`siamtrack.cli.train.build_trainer` on composed
+Both runs go through :func:`siamtrack.engine.build.train_export_evaluate` on composed
 configs that differ only in the model group (``model=siamfc`` vs
 ``model=alto`` plus its task settings): same seed (so G starts from SiamFC's
 very weights), same pairs in the same order, same steps and schedule. Each
@@ -9,27 +9,20 @@ checkpoint is exported (ALTO: G only) and both bundles run one-pass on
 
 Usage (heavy: wrap it in the shared lock):
   flock /tmp/siamtrack_heavy.lock python scripts/compare_alto_siamfc.py --steps 250
-  ... --alto model.task.mse_weight=0.5 model.task.adv_start=50   # extra ALTO overrides
+  ... --alto model.task.mse_weight=0.5 model.hooks.adv_start.step=50   # extra ALTO overrides
 """
 
 from __future__ import annotations
 
 import argparse
-import functools
 import json
-import time
 from pathlib import Path
 
 import torch
-from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
 
-from siamtrack.cli._hydra import CONFIG_DIR
-from siamtrack.engine.build import build_trainer
 from siamtrack.data.sequences import synthetic_benchmark
-from siamtrack.eval import evaluate_trackers, print_table
-from siamtrack.export.bundle_from_checkpoint import export_checkpoint
-from siamtrack.runtime import load_tracker
+from siamtrack.engine.build import train_export_evaluate
+from siamtrack.eval import print_table
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = dict(seed=0, num_sequences=8, length=60)
@@ -38,13 +31,11 @@ BENCH = dict(seed=0, num_sequences=8, length=60)
 ALTO_DEFAULTS = ("model.task.discriminator.width=0.25", "model.task.patch_resolution=64")
 
 
-def compose_run(model: str, name: str, steps: int, width: float, extra: list[str]):
-    overrides = [f"model={model}", f"run_name={name}", f"model.net.backbone.width={width}",
-                 f"trainer.max_steps={steps}", "trainer.precision=fp32", "trainer.channels_last=true",
-                 "trainer.val_every=0", "trainer.ckpt_every=0", "trainer.images_every=0", "trainer.device=cpu",
-                 *extra]
-    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
-        return compose("train", overrides=overrides)
+def overrides_for(model: str, name: str, steps: int, width: float, extra: list[str]) -> list[str]:
+    return [f"model={model}", f"run_name={name}", f"model.net.backbone.width={width}",
+            f"trainer.max_steps={steps}", "trainer.precision=fp32", "trainer.channels_last=true",
+            "trainer.val_every=0", "trainer.ckpt_every=0", "trainer.images_every=0", "trainer.device=cpu",
+            *extra]
 
 
 def main() -> None:
@@ -63,26 +54,17 @@ def main() -> None:
 
     runs = {"siamfc": ("siamfc", list(args.common)),
             "alto": ("alto", [*ALTO_DEFAULTS, *args.common, *args.alto])}
+    sequences = synthetic_benchmark(**bench)
     summary: dict[str, dict] = {}
-    bundles: dict[str, Path] = {}
+    results = {}
     for name, (model, extra) in runs.items():
-        cfg = compose_run(model, f"compare_{name}", args.steps, args.width, extra)
-        run_dir = args.out / "runs" / name
-        trainer = build_trainer(cfg, run_dir)
-        start = time.perf_counter()
-        result = trainer.fit()
-        seconds = time.perf_counter() - start
-        bundles[name] = args.out / "bundles" / name
-        export_checkpoint(result["checkpoint"], bundles[name])
-        summary[name] = {"overrides": [f"model={model}", *extra], "train_seconds": seconds,
-                         "pairs_per_s": args.steps * cfg.trainer.batch_size / seconds,
-                         "val_before": result["initial"], "val_after": result["final"],
-                         "task": OmegaConf.to_container(cfg.model.task, resolve=True)}
-        print(f"{name}: {args.steps} steps in {seconds:.0f} s; val {result['initial']} -> {result['final']}",
-              flush=True)
+        run = train_export_evaluate(overrides_for(model, f"compare_{name}", args.steps, args.width, extra), args.out,
+                                    name=name, benchmarks={"synthetic": sequences}, progress=True)
+        results[name] = run.results["synthetic"]
+        summary[name] = {"overrides": [f"model={model}", *extra], "train_seconds": run.train_seconds,
+                         "pairs_per_s": args.steps * run.config["trainer"]["batch_size"] / run.train_seconds,
+                         "val_before": run.initial, "val_after": run.final, "task": run.config["model"]["task"]}
 
-    results = evaluate_trackers({n: functools.partial(load_tracker, b) for n, b in bundles.items()},
-                                synthetic_benchmark(**bench))
     print(f"\none-pass on synthetic_benchmark({bench}), {args.steps} steps, AlexNet width {args.width}:")
     print_table(results)
     print(f"{'tracker':<8} {'AUC':>7} {'P@20':>7} {'mIoU':>7}")

@@ -50,14 +50,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 import numpy as np
 
-from hydra import compose, initialize_config_dir
-
-from siamtrack.cli._hydra import CONFIG_DIR
 from siamtrack.eval.metrics import aggregate_by_attribute, paired_bootstrap
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -85,47 +81,11 @@ GENERATORS = {
 }
 
 
-def train_and_export(name: str, data_overrides: list[str], steps: int, width: float, out: Path, seed: int,
-                     reuse: bool = False) -> Path:
-    """Train SiamFC with ``data_overrides`` and export it; returns the bundle folder.
-
-    With ``reuse`` a bundle an earlier run of this script exported under
-    ``out`` is returned as it is (an interrupted comparison goes on from there),
-    provided it was trained with the same overrides: each bundle's overrides are
-    written beside it (``<name>.overrides.json``), and a bundle trained with
-    others is refused rather than silently compared.
-
-    Raises:
-        SystemExit: when ``reuse`` finds a bundle trained with other overrides.
-    """
-    from siamtrack.engine.build import build_trainer
-    from siamtrack.export.bundle_from_checkpoint import export_checkpoint
-
-    overrides = ["experiment=demo", *data_overrides, f"run_name=compare_{name}", f"seed={seed}",
-                 f"model.net.backbone.width={width}", f"trainer.max_steps={steps}", "trainer.val_every=0",
-                 f"trainer.ckpt_every={steps}", "trainer.images_every=0", "trainer.progress=false"]
-    bundle = out / "bundles" / name
-    recorded = out / "bundles" / f"{name}.overrides.json"
-    if reuse and (bundle / "bundle.json").is_file():
-        if not recorded.is_file():  # bundles of runs before the overrides were recorded
-            print(f"[{name}] reusing {bundle} (no recorded overrides: trusting the name)", flush=True)
-            return bundle
-        if json.loads(recorded.read_text()) != overrides:
-            raise SystemExit(f"[{name}] {bundle} was trained with {recorded.read_text().strip()}, not with "
-                             f"{overrides}; give this set of options its own --out, or drop --reuse")
-        print(f"[{name}] reusing {bundle}", flush=True)
-        return bundle
-    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
-        cfg = compose("train", overrides=overrides)
-    run_dir = out / "runs" / name
-    t0 = time.perf_counter()
-    result = build_trainer(cfg, run_dir).fit()
-    print(f"[{name}] trained {result['step']} steps in {time.perf_counter() - t0:.0f} s; "
-          f"val {result['initial']} -> {result['final']}", flush=True)
-    recorded.write_text(json.dumps(overrides))  # before the bundle: a complete bundle always has its record
-    _, report = export_checkpoint(result["checkpoint"], bundle)
-    print(f"[{name}] exported {bundle} (parity worst rel {report.worst_rel:.1e})", flush=True)
-    return bundle
+def overrides_for(name: str, data_overrides: list[str], steps: int, width: float, seed: int) -> list[str]:
+    """The training overrides of one row (recorded beside its bundle, so ``--reuse`` can check them)."""
+    return ["experiment=demo", *data_overrides, f"run_name=compare_{name}", f"seed={seed}",
+            f"model.net.backbone.width={width}", f"trainer.max_steps={steps}", "trainer.val_every=0",
+            f"trainer.ckpt_every={steps}", "trainer.images_every=0", "trainer.progress=false"]
 
 
 def print_attribute_table(by_tag: dict[str, dict[str, float]]) -> None:
@@ -228,41 +188,43 @@ def main() -> None:
         return
 
     from siamtrack.data.sequences import synthetic_benchmark
+    from siamtrack.engine.build import train_export_evaluate
     from siamtrack.eval import evaluate_trackers, print_table
     from siamtrack.eval.baselines import TemplateMatchingTracker
-    from siamtrack.runtime import load_tracker
 
-    bundles = {f"{label} seed {seed}": train_and_export(f"{name}_s{seed}", [*overrides, *args.override],
-                                                         args.steps, args.width, args.out, seed, args.reuse)
-               for seed in args.seeds for label, (name, overrides) in GENERATORS.items()
-               if not args.only or name in args.only}
-    trackers = {name: (lambda b=b: load_tracker(b)) for name, b in bundles.items()}
-    trackers["ncc template matching"] = TemplateMatchingTracker
+    benchmarks = {f"benchmark_v{v}": synthetic_benchmark(seed=args.bench_seed, num_sequences=args.num_sequences,
+                                                         length=args.length, version=v) for v in args.versions}
+    runs = {f"{label} seed {seed}": train_export_evaluate(
+                overrides_for(f"{name}_s{seed}", [*overrides, *args.override], args.steps, args.width, seed),
+                args.out, name=f"{name}_s{seed}", benchmarks=benchmarks, reuse=args.reuse)
+            for seed in args.seeds for label, (name, overrides) in GENERATORS.items()
+            if not args.only or name in args.only}
     table: dict[str, dict[str, float]] = {}
     attribute_table: dict[str, dict[str, dict[str, float]]] = {}
     paired_table: dict[str, dict[str, dict[str, float]]] = {}
     clip_table: dict[str, dict[str, dict[str, float]]] = {}  # per-clip AUCs, so later runs can pool benchmarks
-    for version in args.versions:
-        bench = dict(seed=args.bench_seed, num_sequences=args.num_sequences, length=args.length, version=version)
-        print(f"\nsynthetic benchmark {bench}", flush=True)
-        results = evaluate_trackers(trackers, synthetic_benchmark(**bench), progress=False)
+    for bench_name, sequences in benchmarks.items():
+        print(f"\nsynthetic benchmark {bench_name} (seed {args.bench_seed})", flush=True)
+        results = {name: run.results[bench_name] for name, run in runs.items()}
+        results.update(evaluate_trackers({"ncc template matching": TemplateMatchingTracker}, sequences,
+                                         progress=False))
         print_table(results)
         aucs = {name: float(r.aggregate.auc) for name, r in results.items()}
-        clip_table[f"benchmark_v{version}"] = {name: {s.name: float(s.auc) for s in r.sequences}
-                                                for name, r in results.items()}
+        clip_table[bench_name] = {name: {s.name: float(s.auc) for s in r.sequences} for name, r in results.items()}
         by_tag = {name: {tag: float(m.auc) for tag, m in aggregate_by_attribute(r.sequences).items()}
                   for name, r in results.items()}
         for label in GENERATORS:  # mean over the training seeds
-            runs = seed_runs(label, results)
-            if runs:
-                mean_name = f"{label}, mean of {len(runs)} seeds"
-                aucs[mean_name] = float(np.mean([aucs[n] for n in runs]))
-                by_tag[mean_name] = {tag: float(np.mean([by_tag[n][tag] for n in runs])) for tag in by_tag[runs[0]]}
-        table[f"benchmark_v{version}"] = aucs
-        attribute_table[f"benchmark_v{version}"] = by_tag
+            seeded = seed_runs(label, results)
+            if seeded:
+                mean_name = f"{label}, mean of {len(seeded)} seeds"
+                aucs[mean_name] = float(np.mean([aucs[n] for n in seeded]))
+                by_tag[mean_name] = {tag: float(np.mean([by_tag[n][tag] for n in seeded]))
+                                     for tag in by_tag[seeded[0]]}
+        table[bench_name] = aucs
+        attribute_table[bench_name] = by_tag
         print_attribute_table(by_tag)
-        paired = paired_against_first(seed_mean_clip_aucs(clip_table[f"benchmark_v{version}"]))
-        paired_table[f"benchmark_v{version}"] = paired
+        paired = paired_against_first(seed_mean_clip_aucs(clip_table[bench_name]))
+        paired_table[bench_name] = paired
         print_paired(paired)
     print("\nsuccess AUC (one-pass):")
     for bench_name, aucs in table.items():

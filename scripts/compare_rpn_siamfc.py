@@ -34,20 +34,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 import numpy as np
 import torch
-from hydra import compose, initialize_config_dir
 
-from siamtrack.cli._hydra import CONFIG_DIR
-from siamtrack.engine.build import build_trainer
 from siamtrack.data.sequences import synthetic_benchmark
 from siamtrack.data.synthetic import SyntheticPairs
+from siamtrack.engine.build import RunRecord, train_export_evaluate
 from siamtrack.eval import evaluate_trackers
 from siamtrack.eval.metrics import aggregate, paired_bootstrap
-from siamtrack.export.bundle_from_checkpoint import export_checkpoint
 from siamtrack.export.model_io import load_model
 from siamtrack.runtime import load_tracker
 from siamtrack.targets.anchors import AssignConfig, anchor_deltas, assign_targets, box_seeds
@@ -56,8 +52,9 @@ ROOT = Path(__file__).resolve().parents[1]
 ATTRIBUTE = "aspect_change"
 
 
-def train(family: str, name: str, steps: int, args: argparse.Namespace, extra: list[str]) -> tuple[str, float]:
-    """Train ``family`` (``siamrpn``: ``experiment=siamrpn``) for ``steps``; returns ``(checkpoint, seconds)``."""
+def train(family: str, name: str, steps: int, args: argparse.Namespace, extra: list[str],
+          export: bool = True) -> RunRecord:
+    """Train ``family`` (``siamrpn``: ``experiment=siamrpn``) for ``steps`` and, with ``export``, export it."""
     overrides = [
         "experiment=siamrpn" if family == "siamrpn" else f"model={family}",
         f"run_name=compare_{name}", f"seed={args.seed}",
@@ -67,23 +64,8 @@ def train(family: str, name: str, steps: int, args: argparse.Namespace, extra: l
         f"trainer.val_every={steps}", f"trainer.ckpt_every={steps}", "trainer.images_every=0",
         "trainer.device=cpu", f"trainer.progress={str(args.progress).lower()}", *extra,
     ]
-    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
-        cfg = compose("train", overrides=overrides)
     print(f"\n== {name}: {' '.join(overrides)}", flush=True)
-    start = time.perf_counter()
-    result = build_trainer(cfg, str(args.out / "runs" / name)).fit()
-    seconds = time.perf_counter() - start
-    print(f"{name}: {steps} steps in {seconds:.0f} s; val {result['final']}", flush=True)
-    return result["checkpoint"], seconds
-
-
-def train_and_export(family: str, args: argparse.Namespace, extra: list[str]) -> tuple[Path, str, float]:
-    """Train ``family`` for ``args.steps`` and export it; returns ``(bundle dir, checkpoint, training seconds)``."""
-    checkpoint, seconds = train(family, family, args.steps, args, extra)
-    bundle = args.out / "bundles" / family
-    _, report = export_checkpoint(checkpoint, bundle)
-    print(f"{family}: exported to {bundle} (parity worst rel {report.worst_rel:.1e})", flush=True)
-    return bundle, checkpoint, seconds
+    return train_export_evaluate(overrides, args.out, name=name, export=export)
 
 
 def regression_gain(checkpoint: str | Path, num_pairs: int = 48) -> dict[str, float]:
@@ -203,16 +185,19 @@ def main() -> None:
     shared = [f"optim.lr_end={args.lr_end}"]
     fc_init, rpn_init, pre_seconds = [], [], 0.0
     if args.pretrain_steps:
-        stage, pre_seconds = train("siamfc", "pretrain_siamfc", args.pretrain_steps, args, shared)
-        fc_init = [f"trainer.init_from={stage}", 'trainer.init_prefixes=[""]']  # all of SiamFC's weights
-        rpn_init = [f"trainer.init_from={stage}", "model.task.freeze_backbone_steps=100"]  # backbone only
+        stage = train("siamfc", "pretrain_siamfc", args.pretrain_steps, args, shared, export=False)
+        pre_seconds = stage.train_seconds
+        fc_init = [f"trainer.init_from={stage.checkpoint}", 'trainer.init_prefixes=[""]']  # all of SiamFC's weights
+        rpn_init = [f"trainer.init_from={stage.checkpoint}", "model.hooks.freeze_backbone.steps=100"]  # backbone only
     if args.siamfc_bundle is None:
-        fc_bundle, _, fc_seconds = train_and_export("siamfc", args, [*shared, *fc_init, *args.siamfc])
+        fc = train("siamfc", "siamfc", args.steps, args, [*shared, *fc_init, *args.siamfc])
+        fc_bundle, fc_seconds = fc.bundle, fc.train_seconds
     else:
         fc_bundle, fc_seconds = args.siamfc_bundle, float("nan")
     if args.siamrpn_bundle is None:
-        rpn_bundle, rpn_checkpoint, rpn_seconds = train_and_export("siamrpn", args, [*shared, *rpn_init, *args.rpn])
-        gain = regression_gain(rpn_checkpoint)
+        rpn = train("siamrpn", "siamrpn", args.steps, args, [*shared, *rpn_init, *args.rpn])
+        rpn_bundle, rpn_seconds = rpn.bundle, rpn.train_seconds
+        gain = regression_gain(rpn.checkpoint)
         print("siamrpn regression gain on held-out pairs (1 = perfect, 0 = the anchor): "
               + ", ".join(f"{k} {v:.2f}" for k, v in gain.items()), flush=True)
     else:

@@ -13,35 +13,25 @@ held-out peak error.
 ensemble runs two networks (about 2x the FLOPs of SiamFC per step and per
 frame), fusion adds a 33x33 correlation. FPS comes from onnxruntime with
 ``--threads`` threads; absolute times on a shared CPU drift, so read ratios.
-Re-running reuses finished checkpoints (``--retrain`` to train again).
+Re-running reuses the bundles it exported with the same settings (``--retrain`` to train again).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import time
 from pathlib import Path
 
-from hydra import compose, initialize_config_dir
-
-from siamtrack.cli._hydra import CONFIG_DIR
-from siamtrack.engine.build import build_trainer
 from siamtrack.data.sequences import synthetic_benchmark
-from siamtrack.engine.checkpoint import checkpoint_path
+from siamtrack.engine.build import RunRecord, train_export_evaluate
 from siamtrack.eval import evaluate_trackers, print_table, save_json
 from siamtrack.eval.baselines import TemplateMatchingTracker
-from siamtrack.export.bundle_from_checkpoint import export_checkpoint
-from siamtrack.runtime import load_tracker
 
 ROOT = Path(__file__).resolve().parents[1]
 FAMILIES = ("siamfc", "siamresnet22", "ensemble", "fusion")
 
 
-def train(family: str, args: argparse.Namespace) -> tuple[Path, float, dict]:
-    """Train ``family`` (or reuse its finished run); returns ``(checkpoint, seconds, final val metrics)``."""
-    run_dir = args.out / "runs" / family
-    ckpt = checkpoint_path(run_dir / "checkpoints", args.steps)
+def train(family: str, args: argparse.Namespace, sequences) -> RunRecord:
+    """Train, export and evaluate ``family`` (or reuse its finished bundle)."""
     width = args.resnet_width if family == "siamresnet22" else args.width
     overrides = [
         f"model={family}", f"run_name=compare_{family}", f"seed={args.seed}",
@@ -52,21 +42,9 @@ def train(family: str, args: argparse.Namespace) -> tuple[Path, float, dict]:
         "trainer.device=cpu", f"trainer.progress={str(args.progress).lower()}",
         f"data.val.length={args.val_pairs}",
     ]
-    record = run_dir / "compare_run.json"
-    if ckpt.is_file() and record.is_file() and not args.retrain:
-        print(f"\n== {family}: reusing {ckpt}", flush=True)
-        done = json.loads(record.read_text())
-        return ckpt, done["train_seconds"], done["val"]
-    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
-        cfg = compose("train", overrides=overrides)
     print(f"\n== {family}: {' '.join(overrides)}", flush=True)
-    start = time.perf_counter()
-    result = build_trainer(cfg, str(run_dir)).fit()
-    seconds = time.perf_counter() - start
-    print(f"{family}: {args.steps} steps x {args.batch_size} pairs in {seconds:.0f} s "
-          f"({args.steps * args.batch_size / seconds:.1f} pairs/s)", flush=True)
-    record.write_text(json.dumps({"train_seconds": seconds, "val": result["final"]}, indent=2) + "\n")
-    return Path(result["checkpoint"]), seconds, result["final"]
+    return train_export_evaluate(overrides, args.out, name=family, benchmarks={"synthetic": sequences},
+                                 reuse=not args.retrain, threads=args.threads, progress=args.progress)
 
 
 def main() -> None:
@@ -85,28 +63,26 @@ def main() -> None:
     ap.add_argument("--length", type=int, default=60)
     ap.add_argument("--threads", type=int, default=1, help="onnxruntime threads per tracker")
     ap.add_argument("--no-baseline", action="store_true", help="skip the NCC template-matching row")
-    ap.add_argument("--retrain", action="store_true", help="train again even if the checkpoint exists")
+    ap.add_argument("--retrain", action="store_true", help="train again even if its bundle exists")
     ap.add_argument("--out", type=Path, default=ROOT / "outputs" / "compare_scoremap")
     ap.add_argument("--progress", action="store_true", help="tqdm bars")
     args = ap.parse_args()
 
-    runs = {}
-    for family in args.families:
-        ckpt, seconds, final = train(family, args)
-        bundle = args.out / "bundles" / family
-        meta, report = export_checkpoint(ckpt, bundle)
-        print(f"{family}: bundle {bundle} (response {meta['geometry']['response_size']}² at stride "
-              f"{meta['geometry']['total_stride']}, parity worst rel {report.worst_rel:.1e}); val {final}",
-              flush=True)
-        runs[family] = {"checkpoint": str(ckpt), "bundle": str(bundle), "train_seconds": seconds, "val": final}
-
     sequences = synthetic_benchmark(seed=args.bench_seed, num_sequences=args.num_sequences, length=args.length)
-    trackers = {f: (lambda b=runs[f]["bundle"]: load_tracker(b, threads=args.threads)) for f in runs}
-    if not args.no_baseline:
-        trackers["ncc (reference)"] = TemplateMatchingTracker
     print(f"\nbenchmark: synthetic, seed {args.bench_seed}, {len(sequences)} clips x {args.length} frames; "
           f"onnxruntime threads {args.threads}", flush=True)
-    results = evaluate_trackers(trackers, sequences, progress=args.progress)
+    runs, results = {}, {}
+    for family in args.families:
+        run = train(family, args, sequences)
+        geometry = run.meta["geometry"]
+        print(f"{family}: bundle {run.bundle} (response {geometry['response_size']}² at stride "
+              f"{geometry['total_stride']}); val {run.final}", flush=True)
+        runs[family] = {"checkpoint": str(run.checkpoint), "bundle": str(run.bundle),
+                        "train_seconds": run.train_seconds, "val": run.final}
+        results[family] = run.results["synthetic"]
+    if not args.no_baseline:
+        results.update(evaluate_trackers({"ncc (reference)": TemplateMatchingTracker}, sequences,
+                                         progress=args.progress))
     print_table(results)
 
     print(f"\n{'family':<14}{'steps':>7}{'train s':>9}{'val peak err px':>17}{'val within R':>14}")

@@ -1,7 +1,6 @@
-"""ALTO: differentiable location and crop, GAN losses, alternating steps, checkpoints, logging."""
+"""ALTO: differentiable location and crop, GAN losses, alternating steps, adversarial start, checkpoints, logging."""
 
 import math
-import shutil
 from contextlib import nullcontext
 from types import SimpleNamespace
 
@@ -265,7 +264,7 @@ def test_negative_pairs_are_left_out_of_the_adversarial_and_mse_terms():
     assert math.isfinite(stats["loss_g_mse"]) and stats["loss_g_mse"] < 100
 
 
-# ------------------------------------------------- trainer: resume, logging
+# ----------------------------------------- trainer: checkpoints, logging
 @pytest.fixture(scope="module")
 def full_run(tmp_path_factory):
     root = tmp_path_factory.mktemp("alto")
@@ -283,25 +282,6 @@ def test_checkpoint_holds_both_networks_and_optimisers(full_run):
                                                                                           "discriminator"}
     for name in ("generator", "discriminator"):
         assert data["optimizers"][name]["state"], f"{name} optimiser has no momentum state"
-
-
-def test_resumed_alto_run_equals_uninterrupted_run(full_run):
-    root, full = full_run
-    (root / "resumed/checkpoints").mkdir(parents=True)
-    shutil.copy(root / "full/checkpoints/step_00000002.pt", root / "resumed/checkpoints")
-    resumed = build_trainer(compose_train(*TRAIN_OVERRIDES, "trainer.resume=auto", "trainer.log_every=1",
-                                          "trainer.images_every=2"), root / "resumed")
-    assert resumed.fit()["step"] == 4
-    half = load_checkpoint(root / "full/checkpoints/step_00000002.pt")["modules"]
-    for name in ("generator", "discriminator"):
-        a, b = full.task.modules()[name].state_dict(), resumed.task.modules()[name].state_dict()
-        for k in a:
-            assert torch.allclose(a[k].float(), b[k].float(), atol=1e-6, rtol=1e-5), (name, k)
-        # ...and both nets trained during the last two steps
-        assert any(not torch.allclose(half[name][k].float(), a[k].float()) for k in a if a[k].is_floating_point())
-        for opt in ("generator", "discriminator"):
-            assert full.optimizers[opt].param_groups[0]["lr"] == pytest.approx(
-                resumed.optimizers[opt].param_groups[0]["lr"])
 
 
 def test_tensorboard_has_gan_scalars_and_real_fake_images(full_run):

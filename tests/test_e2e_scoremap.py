@@ -1,18 +1,19 @@
-"""SiamResNet22, ensemble and fusion end to end: train a few steps → export → parity → runtime tracks a clip.
+"""SiamResNet22, ensemble and fusion bundles: the grid and outputs each family exports, and its validation maps.
 
 The runtime has no family-specific code: each bundle is tracked by the score-map
 tracker through ``head.type == "score_map"`` and ``head.response_output``.
+Training, parity and torch-vs-onnxruntime tracking of every family are
+test_model_contract.py's.
 """
 
-import numpy as np
 import pytest
+import torch
+from hydra.utils import instantiate
+from omegaconf import OmegaConf
 
 from conftest import compose_train
-from siamtrack.engine.build import build_trainer
-from siamtrack.data.sequences import render_sequence
-from siamtrack.export.bundle_from_checkpoint import export_checkpoint
-from siamtrack.export.model_io import load_model
-from siamtrack.export.torch_backend import torch_tracker
+from siamtrack.export.bundle_from_checkpoint import spec_from_config, synthetic_pair
+from siamtrack.export.onnx_export import export_bundle
 from siamtrack.runtime import ScoreMapTracker, load_bundle_meta, load_tracker
 
 # family -> (stride and side of the tracked response, names of the search graph's outputs)
@@ -24,24 +25,33 @@ EXPECTED = {
 
 
 @pytest.fixture(scope="module", params=sorted(EXPECTED))
-def exported(request, tmp_path_factory):
+def built(request, tmp_path_factory):
+    """The family's network and task from its config (experiment=tiny), untrained, and its bundle."""
     family = request.param
-    root = tmp_path_factory.mktemp(family)
-    cfg = compose_train(f"model={family}", "trainer.max_steps=2", "data.val.length=2")
-    result = build_trainer(cfg, root / "run").fit()
-    meta, report = export_checkpoint(result["checkpoint"], root / "bundle")
-    return family, result, meta, report, root / "bundle"
+    cfg = compose_train(f"model={family}")
+    torch.manual_seed(0)
+    model = instantiate(cfg.model.net).eval()
+    task = instantiate(cfg.model.task)(model=model)
+    spec = spec_from_config(OmegaConf.to_container(cfg, resolve=True))
+    folder = tmp_path_factory.mktemp(family)
+    meta, _ = export_bundle(model, spec, folder, real_pair=synthetic_pair(spec))
+    return family, task, meta, folder
 
 
-def test_training_ran_and_reports_each_map(exported):
-    family, result, *_ = exported
-    assert result["step"] == 2 and np.isfinite(result["final"]["loss"])
+def test_validation_reports_each_map(built):
+    family, task, *_ = built
+    g = torch.Generator().manual_seed(0)
+    batch = {"exemplar": torch.rand(2, 3, 127, 127, generator=g) * 255,
+             "search": torch.rand(2, 3, 255, 255, generator=g) * 255,
+             "box": torch.tensor([[100.0, 90.0, 40.0, 30.0], [120.0, 110.0, 30.0, 50.0]])}
+    values = task.validate(batch)
     extra = {"ensemble": {"loss_sn", "loss_dn"}, "fusion": {"loss_shallow", "loss_deep"}}.get(family, set())
-    assert {"loss", "peak_error_px", "within_radius"} | extra <= set(result["final"])
+    assert {"loss", "peak_error_px", "within_radius"} | extra <= set(values)
+    assert all(v.shape == (2,) and torch.isfinite(v).all() for v in values.values())
 
 
-def test_bundle_describes_a_score_map_head_on_a_consistent_grid(exported):
-    family, _, meta, _, out = exported
+def test_bundle_describes_a_score_map_head_on_a_consistent_grid(built):
+    family, _, meta, out = built
     stride, size, outputs = EXPECTED[family]
     assert load_bundle_meta(out) == meta and meta["family"] == family
     assert meta["head"]["type"] == "score_map" and meta["head"]["response_output"] == "response"
@@ -50,27 +60,4 @@ def test_bundle_describes_a_score_map_head_on_a_consistent_grid(exported):
     assert list(shapes) == outputs and shapes["response"] == ["N", 1, size, size]
     if family == "fusion":
         assert shapes["response_deep"] == ["N", 1, 17, 17] and meta["tracker"]["response_up"] == 8
-
-
-def test_parity_covers_every_output(exported):
-    family, _, meta, report, _ = exported
-    names = {c.name for c in report.cases}
-    for out in EXPECTED[family][2]:
-        assert f"synthetic pair search {out} N=3" in names and f"random#1 search {out} N=1" in names
-    assert report.worst_rel <= 1e-4
-
-
-def test_runtime_tracks_a_clip_like_the_torch_model(exported):
-    _, result, meta, _, out = exported
-    seq = render_sequence(seed=5, index=2, length=8)
-    onnx_t = load_tracker(out, threads=1)
-    assert isinstance(onnx_t, ScoreMapTracker)
-    torch_t = torch_tracker(load_model(result["checkpoint"])[0], meta)
-    onnx_t.init(seq.frame(0), seq.boxes[0])
-    torch_t.init(seq.frame(0), seq.boxes[0])
-    for i in range(1, len(seq)):
-        box_o, score_o = onnx_t.update(seq.frame(i))
-        box_t, score_t = torch_t.update(seq.frame(i))
-        assert np.isfinite(box_o).all() and box_o[2] > 0 and box_o[3] > 0
-        assert np.abs(box_o - box_t).max() <= 0.5, f"frame {i}: {box_o} vs {box_t}"
-        assert score_o == pytest.approx(score_t, rel=1e-3, abs=1e-5)
+    assert isinstance(load_tracker(out, threads=1), ScoreMapTracker)

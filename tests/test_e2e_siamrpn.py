@@ -1,49 +1,18 @@
-"""SiamRPN end to end: siamtrack-train model=siamrpn → export → runtime tracking; exact resume."""
+"""SiamRPN training through the trainer: staged recipe resumes exactly, transfer from SiamFC, the recipe config.
+
+Train → export → parity → runtime tracking is test_model_contract.py's.
+"""
 
 import shutil
-import subprocess
 from pathlib import Path
 
-import numpy as np
 import pytest
 import torch
 
-from conftest import PYTHON, ROOT, compose_train
+from conftest import compose_train
+from siamtrack.configs import compose_config
 from siamtrack.engine.build import build_trainer
 from siamtrack.engine.checkpoint import CheckpointError, load_checkpoint
-from siamtrack.data.sequences import render_sequence
-from siamtrack.export.bundle_from_checkpoint import export_checkpoint
-from siamtrack.runtime import load_bundle_meta, load_tracker
-from siamtrack.runtime.siamrpn import SiamRPNTracker
-
-
-def run(module: str, *args: str, env) -> subprocess.CompletedProcess:
-    proc = subprocess.run([PYTHON, "-m", module, *args], cwd=ROOT, env=env, capture_output=True, text=True,
-                          timeout=600)
-    assert proc.returncode == 0, f"{module} failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}"
-    return proc
-
-
-def test_train_export_track(tmp_path: Path, subprocess_env):
-    run("siamtrack.cli.train", "experiment=tiny", "model=siamrpn", "data.train.shift=64",
-        f"hydra.run.dir={tmp_path}/run", env=subprocess_env)
-    ckpt = tmp_path / "run/checkpoints/step_00000004.pt"
-    assert ckpt.is_file()
-    # in-process export: the CLI wrapper is family-agnostic and covered by the SiamFC e2e test
-    _, report = export_checkpoint(ckpt, tmp_path / "bundle", tracker_overrides={"window_influence": 0.3})
-    assert report.worst_rel <= 1e-4 and "synthetic pair search loc N=3" in str(report)
-    meta = load_bundle_meta(tmp_path / "bundle")
-    assert meta["family"] == "siamrpn" and meta["head"]["type"] == "rpn"
-    assert meta["tracker"]["window_influence"] == 0.3 and len(meta["anchors"]["boxes"]) == 5 * 17 * 17
-
-    tracker = load_tracker(tmp_path / "bundle", threads=1)
-    assert isinstance(tracker, SiamRPNTracker)
-    seq = render_sequence(seed=11, index=0, length=10)
-    tracker.init(seq.frame(0), seq.boxes[0])
-    for i in range(1, len(seq)):
-        result = tracker.track(seq.frame(i))
-        assert np.isfinite(result.box).all() and (result.box[2:] > 0).all() and 0 <= result.score <= 1
-        assert len(result.candidates) == meta["tracker"]["top_k"]
 
 
 def test_resume_continues_exactly(tmp_path: Path):
@@ -93,12 +62,7 @@ def test_init_from_siamfc_backbone(tmp_path: Path):
 
 def test_siamrpn_experiment_recipe_composes():
     """experiment=siamrpn selects the model and the recipe the README and the comparison script use."""
-    from hydra import compose, initialize_config_dir
-
-    from siamtrack.configs import CONFIG_DIR
-
-    with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
-        cfg = compose("train", overrides=["experiment=siamrpn"])
+    cfg = compose_config("train", ["experiment=siamrpn"])
     assert cfg.model.family == "siamrpn" and cfg.data.train.shift == 64.0
     assert cfg.data.train.aspect.prob == 1.0 and cfg.trainer.grad_clip == 5.0 and cfg.optim.lr_end == 1e-3
     assert cfg.data.train.swap_prob == 0.5 and cfg.model.task.assign.neg_iou == cfg.model.task.assign.pos_iou

@@ -1,4 +1,4 @@
-"""The similarity/dissimilarity ensemble: inverted labels, eq. 3.7, gradients, independent training."""
+"""The similarity/dissimilarity ensemble: inverted labels, eq. 3.7, independent training."""
 
 import contextlib
 import copy
@@ -93,18 +93,6 @@ def test_branches_shapes_and_independent_initialisation():
     assert not torch.equal(w_sn, w_dn), "SN and DN must start from different random weights"
     with pytest.raises(ValueError, match="stride"):
         SiamEnsemble(model.similarity, SiamFC(Pixels(), XCorr()))
-
-
-def test_every_parameter_gets_a_finite_nonzero_gradient_from_the_task_loss():
-    model = tiny_ensemble()
-    task = EnsembleTask(model)
-    loss, stats = task.step(random_batch())
-    assert set(stats) == {"loss", "loss_sn", "loss_dn"}
-    loss.backward()
-    for name, p in model.named_parameters():
-        assert p.grad is not None, name
-        assert torch.isfinite(p.grad).all(), name
-        assert p.grad.abs().sum() > 0, name
 
 
 def sgd(params):

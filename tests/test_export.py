@@ -1,20 +1,17 @@
-"""ONNX export: bundle content, parity, and torch tracker vs ONNX tracker on a clip."""
+"""ONNX export: bundle content and parity (torch vs onnxruntime tracking of every family: test_model_contract.py)."""
 
 import json
 
-import numpy as np
 import pytest
 import torch
 
-from siamtrack.data.sequences import render_sequence
 from siamtrack.export.bundle_from_checkpoint import spec_from_config, synthetic_pair
 from siamtrack.export.onnx_export import export_bundle
 from siamtrack.export.parity import ParityError, check_parity
-from siamtrack.export.torch_backend import torch_tracker
 from siamtrack.models.backbones.alexnet import AlexNet
 from siamtrack.models.heads import XCorr
 from siamtrack.models.siamfc import SiamFC
-from siamtrack.runtime import load_bundle_meta, load_tracker
+from siamtrack.runtime import load_bundle_meta
 from siamtrack.runtime.bundle import sha256_file
 from conftest import compose_train
 from omegaconf import OmegaConf
@@ -67,16 +64,3 @@ def test_parity_check_fails_when_graphs_and_model_differ(exported):
         changed.backbone.conv5.weight.mul_(1.01)
     with pytest.raises(ParityError, match="parity"):
         check_parity(changed, out, meta)
-
-
-def test_torch_and_onnx_trackers_agree_on_a_clip(exported):
-    model, meta, _, out = exported
-    seq = render_sequence(seed=5, index=1, length=15)
-    onnx_t, torch_t = load_tracker(out, threads=1), torch_tracker(model, meta)
-    onnx_t.init(seq.frame(0), seq.boxes[0])
-    torch_t.init(seq.frame(0), seq.boxes[0])
-    for i in range(1, len(seq)):
-        box_o, score_o = onnx_t.update(seq.frame(i))
-        box_t, score_t = torch_t.update(seq.frame(i))
-        assert np.abs(box_o - box_t).max() <= 0.5, f"frame {i}: {box_o} vs {box_t}"
-        assert score_o == pytest.approx(score_t, rel=1e-3, abs=1e-6)

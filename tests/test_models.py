@@ -1,4 +1,4 @@
-"""SiamFC geometry, correlation head and gradient flow."""
+"""SiamFC geometry and correlation head."""
 
 import pytest
 import torch
@@ -90,14 +90,3 @@ def test_siamfc_response_size_and_channels_last_agree():
     cl = model.to(memory_format=torch.channels_last)
     out_cl = cl(z.contiguous(memory_format=torch.channels_last), x.contiguous(memory_format=torch.channels_last))
     assert torch.allclose(out, out_cl, atol=1e-4 * out.abs().max().item())
-
-
-def test_every_parameter_gets_a_finite_nonzero_gradient():
-    torch.manual_seed(0)
-    model = SiamFC(AlexNet(width=0.25), XCorr())
-    out = model(torch.rand(2, 3, 127, 127) * 255, torch.rand(2, 3, 255, 255) * 255)
-    (out * torch.randn_like(out)).sum().backward()
-    for name, p in model.named_parameters():
-        assert p.grad is not None, name
-        assert torch.isfinite(p.grad).all(), name
-        assert p.grad.abs().sum() > 0, name

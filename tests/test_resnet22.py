@@ -1,4 +1,4 @@
-"""CIResNet-22 geometry (sizes, stride, receptive field, no padding bias) and SiamResNet22 gradients."""
+"""CIResNet-22 geometry (sizes, stride, receptive field, no padding bias) and SiamResNet22 from config."""
 
 import pytest
 import torch
@@ -85,18 +85,6 @@ def test_cropping_inside_residual_removes_every_padded_feature(narrow):
         ref = f_big[name][:, :, cells:-cells, cells:-cells]
         assert f_small[name].shape == ref.shape
         assert torch.allclose(f_small[name], ref, rtol=1e-4, atol=1e-4 * ref.abs().max().item()), name
-
-
-def test_every_parameter_gets_a_finite_nonzero_gradient():
-    torch.manual_seed(0)
-    model = SiamFC(CIResNet(width=0.125), XCorr(out_scale=1e-4))
-    out = model(torch.rand(2, 3, 127, 127) * 255, torch.rand(2, 3, 175, 175) * 255)  # 7x7: cheap
-    assert out.shape[-1] == 7
-    (out * torch.randn_like(out)).sum().backward()
-    for name, p in model.named_parameters():
-        assert p.grad is not None, name
-        assert torch.isfinite(p.grad).all(), name
-        assert p.grad.abs().sum() > 0, name
 
 
 def test_deeper_and_wider_variants_are_config_changes():

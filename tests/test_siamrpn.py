@@ -105,9 +105,9 @@ def test_parts_must_agree():
 
 
 # -------------------------------------------------------------------- task
-@pytest.mark.parametrize("head", HEADS)
-def test_every_parameter_gets_a_finite_gradient(head):
-    model = make_model(head).train()
+def test_every_parameter_of_the_depthwise_head_gets_a_finite_gradient():
+    """DepthwiseRPN is no model config, so test_model_contract.py does not reach it."""
+    model = make_model(DepthwiseRPN).train()
     loss, stats = RPNTask(model).step(pair_batch())
     loss.backward()
     for name, p in model.named_parameters():
@@ -348,7 +348,8 @@ def test_registry_serves_rpn_bundles():
 
 
 # ------------------------------------------------------------------ export
-CASES = {"upchannel-255": (UpChannelRPN, 255), "depthwise-271": (DepthwiseRPN, 271)}
+# The config's UpChannelRPN at the training size is test_model_contract.py's; here the other head and search size.
+CASES = {"depthwise-271": (DepthwiseRPN, 271)}
 
 
 @pytest.fixture(scope="module")
@@ -402,8 +403,20 @@ def test_torch_and_onnx_trackers_agree_on_a_clip(bundles, case):
         assert score_o == pytest.approx(score_t, rel=1e-3, abs=1e-5)
 
 
+def test_runtime_track_returns_the_top_k_candidates(bundles):
+    _, meta, _, out, _ = bundles["depthwise-271"]
+    tracker = load_tracker(out, threads=1)
+    assert isinstance(tracker, SiamRPNTracker)
+    seq = render_sequence(seed=11, index=0, length=4)
+    tracker.init(seq.frame(0), seq.boxes[0])
+    for i in range(1, len(seq)):
+        result = tracker.track(seq.frame(i))
+        assert np.isfinite(result.box).all() and (result.box[2:] > 0).all() and 0 <= result.score <= 1
+        assert len(result.candidates) == meta["tracker"]["top_k"]
+
+
 def test_rpn_bundle_tracks_without_torch(bundles):
     env = {"PYTHONPATH": str(Path(__file__).resolve().parents[1]), "OMP_NUM_THREADS": "1", "PATH": "/usr/bin:/bin"}
-    proc = subprocess.run([sys.executable, "-c", NO_TORCH_CHILD, str(bundles["upchannel-255"][3])],
+    proc = subprocess.run([sys.executable, "-c", NO_TORCH_CHILD, str(bundles["depthwise-271"][3])],
                           capture_output=True, text=True, env=env, timeout=120)
     assert proc.returncode == 0 and "NO_TORCH_OK" in proc.stdout, proc.stderr[-2000:]

@@ -1,4 +1,5 @@
-"""The training loop: resume exactness, non-finite stop, checkpoints, CLI errors."""
+"""The training loop: resume with a curriculum, optimisers, schedules, hooks from config, non-finite stop,
+checkpoints, CLI errors."""
 
 import shutil
 import subprocess
@@ -19,8 +20,9 @@ def weights(trainer):
     return {k: v.clone() for k, v in trainer.task.modules()["model"].state_dict().items()}
 
 
-@pytest.mark.parametrize("extra", [(), ("data.train.curriculum=1.0",)], ids=["plain", "curriculum"])
-def test_resumed_run_equals_uninterrupted_run(tmp_path, extra):
+def test_resumed_run_with_a_curriculum_equals_uninterrupted_run(tmp_path):
+    """The data's training progress resumes too (a plain resume of every family: test_model_contract.py)."""
+    extra = ("data.train.curriculum=1.0",)
     full = build_trainer(compose_train(*extra), tmp_path / "full")
     full.fit()
     assert sorted(p.name for p in (tmp_path / "full/checkpoints").iterdir()) == [

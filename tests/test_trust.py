@@ -489,6 +489,11 @@ def test_rpn_values_are_typed_naming_the_key(key, value, message):
     (("optim.lr=-1",), r"optim\.lr=-1 must be a finite number > 0"),
     (("data.search_size=100",), r"data\.search_size=100 must exceed data\.exemplar_size=127"),
     (("data.exemplar_size=50", "data.search_size=120"), r"data\.exemplar_size=50 is too small for AlexNet"),
+    (("schedule.warmup_steps=-1",), r"schedule\.warmup_steps=-1 must be an integer >= 0"),
+    (("trainer.ema=1.5",), r"trainer\.ema=1\.5 must be a finite number >= 0\.0 and <= 1\.0"),
+    (("optim._target_=builtins.print",), r"optim\._target_='builtins\.print' is not a torch\.optim\.Optimizer"),
+    (("model=siamrpn", "model.hooks.freeze_backbone.layers=[conv9]"), r"FreezeBackbone layers=\['conv9'\]: \['conv9'\] are not modules of AlexNet"),
+    (("trainer.hooks=[{_target_:builtins.dict}]",), r"trainer\.hooks\[0\]\._target_='builtins\.dict' builds a dict"),
 ])
 def test_bad_settings_fail_before_anything_is_built_naming_the_setting(tmp_path, overrides, message):
     with pytest.raises(ConfigError, match=message):
@@ -500,6 +505,11 @@ def test_train_cli_reports_a_bad_setting_in_one_line(tmp_path, capsys, monkeypat
     code = train_cli(monkeypatch, "experiment=tiny", f"hydra.run.dir={tmp_path}/run", "trainer.max_steps=abc")
     assert code == 1
     assert capsys.readouterr().err.strip() == "error: trainer.max_steps='abc' must be a positive integer"
+    code = train_cli(monkeypatch, "experiment=siamrpn", f"hydra.run.dir={tmp_path}/run",
+                     "model.task.freeze_backbone_steps=100")
+    assert code == 1
+    assert capsys.readouterr().err.strip() == ("error: model.task.freeze_backbone_steps is no longer a setting; "
+                                               "use model.hooks.freeze_backbone.steps instead")
 
 
 # ------------------------------------------------ 7. frames

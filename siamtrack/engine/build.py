@@ -247,6 +247,7 @@ class RunRecord:
         meta: The bundle's ``bundle.json``.
         parity_worst_rel: Worst relative ONNX-vs-PyTorch difference of the export (``None`` when reused).
         reused: Whether an earlier run's bundle was taken instead of training.
+        config: The run's resolved config (as its checkpoints store it).
         results: Benchmark name → this run's :class:`~siamtrack.eval.BenchmarkResult`.
     """
 
@@ -261,13 +262,14 @@ class RunRecord:
     meta: dict[str, Any] | None = None
     parity_worst_rel: float | None = None
     reused: bool = False
+    config: dict[str, Any] = field(default_factory=dict)
     results: dict[str, Any] = field(default_factory=dict)
 
     def summary(self) -> dict[str, Any]:
         """The plain-data fields (what ``<bundle>.run.json`` records), without results and metadata."""
         return {"name": self.name, "overrides": self.overrides, "checkpoint": _str(self.checkpoint),
                 "bundle": _str(self.bundle), "train_seconds": self.train_seconds, "steps": self.steps,
-                "initial": self.initial, "final": self.final}
+                "initial": self.initial, "final": self.final, "config": self.config}
 
 
 def _str(path: Path | None) -> str | None:
@@ -299,7 +301,8 @@ def _reused(name: str, overrides: list[str], bundle: Path) -> RunRecord | None:
     checkpoint = done.get("checkpoint")
     return RunRecord(name, overrides, checkpoint=Path(checkpoint) if checkpoint else None, bundle=bundle,
                      train_seconds=done.get("train_seconds", math.nan), steps=done.get("steps", 0),
-                     initial=done.get("initial", {}), final=done.get("final", {}), meta=meta, reused=True)
+                     initial=done.get("initial", {}), final=done.get("final", {}), meta=meta, reused=True,
+                     config=done.get("config", {}))
 
 
 def train_export_evaluate(overrides: Sequence[str], out: str | Path, *, name: str,
@@ -350,11 +353,12 @@ def train_export_evaluate(overrides: Sequence[str], out: str | Path, *, name: st
 def _train_and_export(name: str, overrides: list[str], out: Path, bundle: Path | None,
                       export_search_size: int | None) -> RunRecord:
     cfg = compose_train_config(overrides)
+    trainer = build_trainer(cfg, out / "runs" / name)
     start = time.perf_counter()
-    result = build_trainer(cfg, out / "runs" / name).fit()
+    result = trainer.fit()
     record = RunRecord(name, overrides, checkpoint=Path(result["checkpoint"]),
                        train_seconds=time.perf_counter() - start, steps=result["step"], initial=result["initial"],
-                       final=result["final"])
+                       final=result["final"], config=trainer.config)
     print(f"[{name}] trained {record.steps} steps in {record.train_seconds:.0f} s; val {record.initial} -> "
           f"{record.final}", flush=True)
     if bundle is None:

@@ -496,8 +496,8 @@ class FreezeBackbone(Hook):
                               "has no .backbone to freeze")
         missing = [n for n in self.layers or [] if not isinstance(getattr(backbone, n, None), nn.Module)]
         if missing:
-            raise ConfigError(f"FreezeBackbone: layers {missing} are not modules of {type(backbone).__name__} "
-                              f"(it has {[n for n, _ in backbone.named_children()]})")
+            raise ConfigError(f"FreezeBackbone layers={self.layers}: {missing} are not modules of "
+                              f"{type(backbone).__name__} (it has {[n for n, _ in backbone.named_children()]})")
         self._frozen = [getattr(backbone, n) for n in self.layers] if self.layers is not None else [backbone]
 
     def set_frozen(self, frozen: bool) -> None:

@@ -153,8 +153,6 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
-
-
 def weight_decay_groups(params: Sequence[torch.nn.Parameter]) -> list[dict[str, Any]]:
     """Two parameter groups: conv/linear weights (``ndim > 1``) with the optimiser's weight decay, the rest without.
 
@@ -222,7 +220,6 @@ class Trainer:
         multiplier = schedule(cfg.max_steps)
         self.schedulers = {n: torch.optim.lr_scheduler.LambdaLR(o, multiplier) for n, o in self.optimizers.items()}
         self.scaler = torch.amp.GradScaler("cuda") if cfg.precision == "fp16" else None
-        self.val_batches = self._cache_val(val_set)
         self.step = 0
         self.skipped_steps = 0
         self.batch: dict[str, torch.Tensor] = {}
@@ -235,8 +232,9 @@ class Trainer:
         self.completed = False
         self._writer = None
         self.hooks = sorted([*default_hooks(cfg), *hooks], key=lambda h: h.priority)
-        for hook in self.hooks:
+        for hook in self.hooks:  # before the validation pairs are rendered: a bad hook setting fails first
             hook.register(self)
+        self.val_batches = self._cache_val(val_set)
 
     # ----------------------------------------------------------------- set-up
     def _cache_val(self, val_set: Dataset | None) -> list[dict[str, torch.Tensor]]:

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from siamtrack.data.synthetic import PairConfig, render_pair
-from siamtrack.export.model_io import load_model
+from siamtrack.export.model_io import load_network
 from siamtrack.export.onnx_export import DEFAULT_OPSET, ExportSpec, export_bundle
 from siamtrack.export.parity import ParityReport
 from siamtrack.export.quantize import QuantizeConfig, quantize_bundle
@@ -50,7 +50,10 @@ def export_checkpoint(checkpoint: str | Path, output: str | Path, search_size: i
     """Load a checkpoint, export its network as a bundle and check parity.
 
     The checkpoint is untrusted: its network is rebuilt through the registry
-    (:func:`~siamtrack.export.model_io.load_model`). ``output`` changes only if
+    (:func:`~siamtrack.export.model_io.load_network`). A run trained with
+    ``trainer.ema`` exports its weight average; ``bundle.json``'s
+    ``source.weights`` names the checkpoint entry exported (``model``,
+    ``model_ema``, ``generator_ema``, ...). ``output`` changes only if
     every check passes (tracker settings, parity, int8 agreement); a bundle
     already there survives a failed export unchanged.
 
@@ -66,9 +69,10 @@ def export_checkpoint(checkpoint: str | Path, output: str | Path, search_size: i
     """
     if quantize not in (None, "fp32", "int8"):
         raise ValueError(f"quantize must be null, 'fp32' or 'int8', got {quantize!r}")
-    model, config = load_model(checkpoint)
+    model, config, weights = load_network(checkpoint)
     spec = spec_from_config(config, search_size, tracker_overrides, opset, tolerance)
-    source = {"checkpoint": str(Path(checkpoint).resolve()), "checkpoint_sha256": sha256_file(checkpoint)}
+    source = {"checkpoint": str(Path(checkpoint).resolve()), "checkpoint_sha256": sha256_file(checkpoint),
+              "weights": weights}
     # Quantization runs on the staged fp32 bundle, so a failed int8 check publishes nothing either.
     finish = (lambda folder: quantize_bundle(folder, folder, quantize_config)) if quantize == "int8" else None
     return export_bundle(model, spec, output, real_pair=synthetic_pair(spec), source=source, finish=finish)

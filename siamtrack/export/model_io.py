@@ -29,7 +29,17 @@ def network_from_config(config: dict[str, Any], where: str) -> nn.Module:
     return build_network(model["net"], where)
 
 
-def load_model(checkpoint: str | Path, module: str | None = None) -> tuple[nn.Module, dict[str, Any]]:
+def exported_weights(modules: dict[str, Any], module: str) -> str:
+    """The entry of a checkpoint's ``modules`` that is exported for network ``module``.
+
+    Its exponential moving average (``<module>_ema``, written when the run had
+    ``trainer.ema`` on) when the checkpoint has one, else the trained weights.
+    """
+    average = f"{module}_ema"
+    return average if average in modules else module
+
+
+def load_network(checkpoint: str | Path, module: str | None = None) -> tuple[nn.Module, dict[str, Any], str]:
     """Rebuild ``config.model.net`` through :func:`~siamtrack.models.registry.build_network` and load the weights.
 
     The checkpoint is untrusted data: it loads with ``torch.load(weights_only=True)``
@@ -40,10 +50,12 @@ def load_model(checkpoint: str | Path, module: str | None = None) -> tuple[nn.Mo
         checkpoint: A ``step_*.pt`` file written by the trainer.
         module: Which checkpointed network to load; ``None``: the run's
             ``model.export_module`` (ALTO: ``generator``, so its discriminator is
-            never exported), else ``model``.
+            never exported), else ``model``. Its weight average is loaded when
+            the checkpoint has one (:func:`exported_weights`).
 
     Returns:
-        ``(network in eval mode on CPU, the run's resolved config dict)``.
+        ``(network in eval mode on CPU, the run's resolved config dict, the
+        entry of the checkpoint's modules that was loaded, e.g. "model_ema")``.
 
     Raises:
         CheckpointError: for a missing, corrupt, non-plain or non-finite checkpoint.
@@ -57,5 +69,12 @@ def load_model(checkpoint: str | Path, module: str | None = None) -> tuple[nn.Mo
     module = module or config["model"].get("export_module", "model")
     if module not in data["modules"]:
         raise KeyError(f"checkpoint {checkpoint} has no network {module!r}; it has {sorted(data['modules'])}")
-    net.load_state_dict(data["modules"][module])
-    return net.eval(), config
+    weights = exported_weights(data["modules"], module)
+    net.load_state_dict(data["modules"][weights])
+    return net.eval(), config, weights
+
+
+def load_model(checkpoint: str | Path, module: str | None = None) -> tuple[nn.Module, dict[str, Any]]:
+    """:func:`load_network` without the name of the loaded weights: ``(network in eval mode, config)``."""
+    net, config, _ = load_network(checkpoint, module)
+    return net, config
