@@ -4,7 +4,7 @@
 # make bench: per-frame latency of a bundle under onnxruntime (siamtrack-bench runtime): exported/demo (make demo
 #   writes it) or BUNDLE=<folder>; with neither, a tiny SiamFC (experiment=tiny, 2 steps) is exported to
 #   exported/bench_tiny first, whose timings say nothing about the demo's full-width network.
-# Each creates .venv on first use (scripts/setup_env.sh) and are fast afterwards.
+# Each creates .venv on first use (scripts/setup_env.sh) and is fast afterwards.
 PY := .venv/bin/python
 BUNDLE ?= $(if $(wildcard exported/demo/bundle.json),exported/demo,exported/bench_tiny)
 

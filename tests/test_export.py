@@ -1,4 +1,4 @@
-"""ONNX export: bundle content, parity, and torch tracker vs ONNX tracker on a clip."""
+"""ONNX export: bundle content and parity (torch vs onnxruntime tracking of every family: test_model_contract.py)."""
 
 import json
 
@@ -68,19 +68,6 @@ def test_parity_check_fails_when_graphs_and_model_differ(exported):
         changed.backbone.conv5.weight.mul_(1.01)
     with pytest.raises(ParityError, match="parity"):
         check_parity(changed, out, meta)
-
-
-def test_torch_and_onnx_trackers_agree_on_a_clip(exported):
-    model, meta, _, out = exported
-    seq = render_sequence(seed=5, index=1, length=15)
-    onnx_t, torch_t = load_tracker(out, threads=1), torch_tracker(model, meta)
-    onnx_t.init(seq.frame(0), seq.boxes[0])
-    torch_t.init(seq.frame(0), seq.boxes[0])
-    for i in range(1, len(seq)):
-        box_o, score_o = onnx_t.update(seq.frame(i))
-        box_t, score_t = torch_t.update(seq.frame(i))
-        assert np.abs(box_o - box_t).max() <= 0.5, f"frame {i}: {box_o} vs {box_t}"
-        assert score_o == pytest.approx(score_t, rel=1e-3, abs=1e-6)
 
 
 def test_torch_backend_through_the_registry_equals_the_torch_tracker(exported):

@@ -1,23 +1,12 @@
 """Shared Hydra entry-point plumbing for the ``siamtrack-*`` console scripts.
 
-Where the configs come from, first match wins:
-
-1. ``$SIAMTRACK_CONFIG_DIR``: a folder; a relative path is taken from the
-   current directory (Hydra would take it from this file's folder).
-2. The source checkout this package was imported from (``<repo>/configs``
-   next to ``<repo>/pyproject.toml``): a ``PYTHONPATH=<repo>`` run reads its
-   own checkout even when the environment holds an install of another one.
-3. The installed package :data:`CONFIG_PACKAGE`, Hydra's ``pkg://`` search
-   path. The wheel carries the repository's top-level ``configs/`` under that
-   name; an editable install maps the name onto the live ``configs/``.
+The config folder is found by :mod:`siamtrack.configs`.
 """
 
 from __future__ import annotations
 
 import importlib.util
-import os
 import sys
-from importlib import resources
 from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Callable
@@ -26,35 +15,11 @@ import hydra
 from hydra.core.config_store import ConfigStore
 from omegaconf import DictConfig, OmegaConf
 
-#: Environment variable naming a config folder to use instead of the packaged one.
-CONFIG_ENV = "SIAMTRACK_CONFIG_DIR"
-#: Import name under which the wheel carries ``configs/`` (setup.py maps it onto the folder).
-CONFIG_PACKAGE = "siamtrack_configs"
+from siamtrack.configs import CONFIG_DIR, CONFIG_ENV, CONFIG_ORIGIN, CONFIG_PACKAGE, CONFIG_PATH, CONFIG_ROOT
+
 #: Top-level modules of the ``train`` extra; the apps that train, export or import need all of them.
 TRAIN_MODULES = ("torch", "torchvision", "tensorboard", "onnx", "onnxscript")
 TRAIN_INSTALL = "pip install 'siamtrack[train]'"
-
-
-def _config_location() -> tuple[str, Traversable | None, str]:
-    """``(Hydra config_path, the folder it names or None, where it came from)`` (see the module docstring)."""
-    env = os.environ.get(CONFIG_ENV)
-    if env:
-        path = Path(env).expanduser().resolve()  # relative: from the current directory
-        return str(path), path, f"{CONFIG_ENV}={env}"
-    checkout = Path(__file__).resolve().parents[2]
-    if (checkout / "pyproject.toml").is_file() and (checkout / "configs").is_dir():
-        return str(checkout / "configs"), checkout / "configs", "the source checkout"
-    try:
-        root = resources.files(CONFIG_PACKAGE)
-    except ModuleNotFoundError:
-        root = None
-    return f"pkg://{CONFIG_PACKAGE}", root, f"the installed package {CONFIG_PACKAGE}"
-
-
-#: Hydra's ``config_path`` for every app: an absolute folder or ``pkg://siamtrack_configs``.
-CONFIG_PATH, CONFIG_ROOT, CONFIG_ORIGIN = _config_location()
-#: The config folder as a filesystem path (for ``hydra.initialize_config_dir`` in tests and scripts).
-CONFIG_DIR = str(CONFIG_ROOT) if CONFIG_ROOT is not None else CONFIG_PATH
 
 
 def require_train_extra(prog: str) -> None:
