@@ -24,7 +24,7 @@ except ModuleNotFoundError:  # Python 3.10
 SCRIPTS = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
 #: Apps composing configs/train.yaml: its groups are theirs. The others compose a config with no group.
 TRAIN_CONFIG_APPS = {"siamtrack-train", "siamtrack-bench", "siamtrack-data"}
-TRAIN_GROUPS = ("model", "data", "optim", "trainer", "experiment")
+TRAIN_GROUPS = ("model", "data", "optim", "schedule", "trainer", "experiment")
 
 
 def run_script(name: str, *args: str, monkeypatch, capsys) -> tuple[int, str, str]:
