@@ -69,7 +69,7 @@ def test_export_takes_the_average_and_says_so(run, tmp_path):
     stored = load_checkpoint(result["checkpoint"])["modules"]
     assert weights == "model_ema" and all(torch.equal(v, stored["model_ema"][k]) for k, v in net.state_dict().items())
     meta, report = export_checkpoint(result["checkpoint"], tmp_path / "bundle")
-    assert meta["source"]["weights"] == "model_ema" and report.worst_rel <= 1e-4
+    assert meta.source["weights"] == "model_ema" and report.worst_rel <= 1e-4
     without = load_checkpoint(result["checkpoint"])
     del without["modules"]["model_ema"]  # a run without trainer.ema
     torch.save(without, tmp_path / "plain.pt")

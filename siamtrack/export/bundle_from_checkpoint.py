@@ -12,7 +12,7 @@ from siamtrack.export.model_io import load_network
 from siamtrack.export.onnx_export import DEFAULT_OPSET, ExportSpec, export_bundle
 from siamtrack.export.parity import ParityReport
 from siamtrack.export.quantize import QuantizeConfig, quantize_bundle
-from siamtrack.runtime.bundle import sha256_file
+from siamtrack.runtime.bundle import BundleMeta, sha256_file
 
 
 def spec_from_config(config: dict[str, Any], search_size: int | None = None,
@@ -46,7 +46,7 @@ def synthetic_pair(spec: ExportSpec, seed: int = 12345) -> tuple[np.ndarray, np.
 def export_checkpoint(checkpoint: str | Path, output: str | Path, search_size: int | None = None,
                       tracker_overrides: dict[str, Any] | None = None, opset: int = DEFAULT_OPSET,
                       tolerance: float = 1e-4, quantize: str | None = None,
-                      quantize_config: QuantizeConfig | None = None) -> tuple[dict[str, Any], ParityReport]:
+                      quantize_config: QuantizeConfig | None = None) -> tuple[BundleMeta, ParityReport]:
     """Load a checkpoint, export its network as a bundle and check parity.
 
     The checkpoint is untrusted: its network is rebuilt through the registry
@@ -65,7 +65,7 @@ def export_checkpoint(checkpoint: str | Path, output: str | Path, search_size: i
         quantize_config: Calibration settings for ``quantize="int8"``.
 
     Returns:
-        ``(bundle.json content, fp32 parity report)``.
+        ``(the bundle's typed bundle.json, fp32 parity report)``.
     """
     if quantize not in (None, "fp32", "int8"):
         raise ValueError(f"quantize must be null, 'fp32' or 'int8', got {quantize!r}")
