@@ -1,32 +1,42 @@
-"""The README's main job: train the default SiamFC on synthetic pairs, export it, track, evaluate.
+"""The README's main job: train the demo tracker, export it, track a clip, evaluate on two benchmarks.
 
 Steps (each prints what it did):
-  1. ``siamtrack-train experiment=demo``: a short schedule from scratch, with the
-     held-out validation metric before and after training;
-  2. ``siamtrack-export`` of the trained checkpoint (parity-checked), and of the same
-     architecture untrained, for comparison;
+  1. ``siamtrack-train experiment=demo``: the demo recipe from scratch
+     (``configs/experiment/demo.yaml``; the README says how it was chosen),
+     with the held-out validation metric before and after training;
+  2. ``siamtrack-export`` of the trained checkpoint (parity-checked);
   3. ``siamtrack-track`` on a synthetic clip written to disk as frames;
-  4. one-pass evaluation on the synthetic benchmark: trained vs untrained vs
-     template matching (NCC), with plots and JSON.
+  4. one-pass evaluation on the synthetic benchmark and on the photo
+     benchmark's ``eval`` split (photographs no training recipe uses): the
+     trained bundle vs template matching (NCC) and OpenCV's MIL, with the
+     per-clip paired bootstrap interval of each difference, plots and JSON.
 
 Usage: ``python scripts/demo.py [extra siamtrack-train overrides...]``
 """
 
 from __future__ import annotations
 
+import functools
 import shutil
 import subprocess
 import sys
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import cv2
-import torch
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN = ROOT / "runs" / "demo"
 EXPORTED = ROOT / "exported"
 OUT = ROOT / "outputs" / "demo"
-BENCH = dict(seed=0, num_sequences=12, length=80)  # seeds/settings never used for tuning
+#: The two benchmarks of the demo's table (and of ``scripts/learning_curve.py``); seeds never used for tuning.
+BENCHMARKS = {
+    "synthetic": dict(seed=0, num_sequences=12, length=80),
+    "photos": dict(split="eval", seed=0, num_sequences=24, length=50),
+}
+#: The baselines every trained tracker is compared with.
+BASELINES = {"ncc": "ncc template matching", "mil": "opencv mil"}
 
 
 def cli(module: str, *args: str) -> None:
@@ -37,33 +47,50 @@ def cli(module: str, *args: str) -> None:
         sys.exit(f"demo: {module} failed")
 
 
-def export_untrained(config: dict, output: Path, where: str = "the demo's checkpoint") -> None:
-    """Export the same architecture with its initial weights (the 'before training' tracker).
+def benchmark_sequences(name: str) -> list:
+    """The clips of benchmark ``name`` in :data:`BENCHMARKS`."""
+    from siamtrack.data.sequences import photo_benchmark, synthetic_benchmark
 
-    ``config`` comes from a checkpoint file, so its network is rebuilt through
-    the package's registry (never Hydra ``instantiate`` on loaded data).
-    """
-    from siamtrack.export.bundle_from_checkpoint import spec_from_config, synthetic_pair
-    from siamtrack.export.model_io import network_from_config
-    from siamtrack.export.onnx_export import export_bundle
+    make = {"synthetic": synthetic_benchmark, "photos": photo_benchmark}[name]
+    return make(**BENCHMARKS[name])
 
-    torch.manual_seed(config["seed"])
-    model = network_from_config(config, where)
-    spec = spec_from_config(config)
-    _, report = export_bundle(model, spec, output, real_pair=synthetic_pair(spec))
-    print(f"exported untrained network to {output} (parity worst rel {report.worst_rel:.1e})")
+
+def baseline_factories() -> dict[str, Callable]:
+    """Display name -> factory of each baseline in :data:`BASELINES`."""
+    from siamtrack.eval.baselines import make_baseline
+
+    return {label: functools.partial(make_baseline, key) for key, label in BASELINES.items()}
+
+
+def per_clip_auc(result) -> np.ndarray:
+    """``[N]`` one-pass AUC of each clip of a :class:`~siamtrack.eval.runner.BenchmarkResult`."""
+    return np.array([s.auc for s in result.sequences], dtype=np.float64)
+
+
+def paired_lines(results: Mapping, trained: str) -> list[str]:
+    """``trained`` minus each baseline and minus the better baseline, per-clip paired bootstrap 95 % intervals."""
+    from siamtrack.eval.metrics import paired_bootstrap
+
+    mine = per_clip_auc(results[trained])
+    others = {name: per_clip_auc(results[name]) for name in BASELINES.values() if name in results}
+    best = max(others, key=lambda n: others[n].mean())
+    lines = []
+    for name, auc in [*others.items(), (f"better baseline ({best})", others[best])]:
+        p = paired_bootstrap(mine, auc)
+        lines.append(f"  {trained} - {name}: AUC {p['mean']:+.3f} [{p['low']:+.3f}, {p['high']:+.3f}] "
+                     f"(higher on {p['wins']:.0f} of {len(mine)} clips)")
+    return lines
 
 
 def main() -> None:
     shutil.rmtree(RUN, ignore_errors=True)
     cli("siamtrack.cli.train", "experiment=demo", *sys.argv[1:])
-    from siamtrack.engine.checkpoint import find_latest, load_checkpoint
+    from siamtrack.engine.checkpoint import find_latest
 
     ckpt = find_latest(RUN / "checkpoints")
     cli("siamtrack.cli.export", f"checkpoint={ckpt}", f"output={EXPORTED / 'demo'}")
-    export_untrained(load_checkpoint(ckpt)["config"], EXPORTED / "demo_untrained", f"checkpoint {ckpt}")
 
-    from siamtrack.data.sequences import render_sequence, synthetic_benchmark
+    from siamtrack.data.sequences import render_sequence
 
     clip = render_sequence(seed=2026, index=0, length=120)
     frames_dir = OUT / "clip"
@@ -76,20 +103,22 @@ def main() -> None:
         f"output={OUT / 'track'}")
 
     from siamtrack.eval import evaluate_trackers, print_table, save_json, save_plots
-    from siamtrack.eval.baselines import TemplateMatchingTracker
     from siamtrack.runtime import load_tracker
 
-    print(f"\none-pass evaluation on the synthetic benchmark {BENCH}")
-    sequences = synthetic_benchmark(**BENCH)
-    results = evaluate_trackers({
-        "siamfc (trained)": lambda: load_tracker(EXPORTED / "demo"),
-        "siamfc (untrained)": lambda: load_tracker(EXPORTED / "demo_untrained"),
-        "ncc template matching": TemplateMatchingTracker,
-    }, sequences)
-    print_table(results)
-    save_plots(results, OUT / "eval")
-    save_json(results, OUT / "eval" / "results.json", extra={"benchmark": BENCH, "checkpoint": str(ckpt)})
-    print(f"plots and results.json in {OUT / 'eval'}; tracked video in {OUT / 'track'}")
+    trained = "demo (trained)"
+    summary = []
+    for name in BENCHMARKS:
+        print(f"\none-pass evaluation on the {name} benchmark {BENCHMARKS[name]}", flush=True)
+        results = evaluate_trackers({trained: functools.partial(load_tracker, EXPORTED / "demo"),
+                                     **baseline_factories()}, benchmark_sequences(name))
+        print_table(results)
+        save_plots(results, OUT / "eval" / name)
+        save_json(results, OUT / "eval" / name / "results.json",
+                  extra={"benchmark": {"name": name, **BENCHMARKS[name]}, "checkpoint": str(ckpt)})
+        summary += [f"{name} ({len(results[trained].sequences)} clips):", *paired_lines(results, trained)]
+    print("\nper-clip paired differences, bootstrap 95 % intervals:")
+    print("\n".join(summary))
+    print(f"plots and results.json in {OUT / 'eval'}/<benchmark>; tracked video in {OUT / 'track'}")
 
 
 if __name__ == "__main__":

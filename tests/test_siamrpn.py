@@ -413,7 +413,7 @@ def test_runtime_track_returns_the_top_k_candidates(bundles):
     for i in range(1, len(seq)):
         result = tracker.track(seq.frame(i))
         assert np.isfinite(result.box).all() and (result.box[2:] > 0).all() and 0 <= result.score <= 1
-        assert len(result.candidates) == meta["tracker"]["top_k"]
+        assert len(result.candidates) == meta.tracker["top_k"]
 
 
 def test_rpn_bundle_tracks_without_torch(bundles):

@@ -53,6 +53,7 @@ def _train(cfg: DictConfig) -> dict:
         # Before anything is built, and held until the results are written (the trainer re-enters it).
         took_lock = _is_rank0() and acquire_run_lock(run_dir)
         trainer = build_trainer(cfg, run_dir)
+        trainer.command = " ".join(["siamtrack-train", *HydraConfig.get().overrides.task])
         result = trainer.fit()
         shutdown_distributed()
         if trainer.dist.is_main:

@@ -9,9 +9,12 @@ validation, images, checkpoints, signals, and any hook from config) is a
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import os
 import platform
+import subprocess
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,8 +49,25 @@ def package_versions() -> dict[str, str]:
     import onnxruntime
 
     # str(): torch.__version__ is a str subclass that weights_only loading refuses
-    return {"siamtrack": siamtrack.__version__, "torch": str(torch.__version__), "numpy": numpy.__version__,
-            "onnxruntime": onnxruntime.__version__, "python": platform.python_version()}
+    return {"siamtrack": siamtrack.__version__, "siamtrack_commit": source_commit(), "torch": str(torch.__version__),
+            "numpy": numpy.__version__, "onnxruntime": onnxruntime.__version__, "python": platform.python_version()}
+
+
+@functools.lru_cache(maxsize=1)
+def source_commit() -> str:
+    """The git commit of the siamtrack source that runs, ``+dirty`` when it has uncommitted changes.
+
+    ``"unknown"`` outside a git checkout (an installed wheel) or without git.
+    """
+    where = str(Path(siamtrack.__file__).resolve().parent)
+    try:
+        sha = subprocess.run(["git", "-C", where, "rev-parse", "HEAD"], capture_output=True, text=True,
+                             timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", where, "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return f"{sha}+dirty" if dirty else sha
 
 
 class _NullWriter:
@@ -222,6 +242,9 @@ class Trainer:
         self.scaler = torch.amp.GradScaler("cuda") if cfg.precision == "fp16" else None
         self.step = 0
         self.skipped_steps = 0
+        self.train_seconds = 0.0  # wall time in the step loop, summed over resumes (learning curves use it)
+        self._loop_started: float | None = None
+        self.command: str | None = None  # the command line that started the run, when a CLI sets it
         self.batch: dict[str, torch.Tensor] = {}
         self.stats: dict[str, float] = {}
         self.step_skipped = False
@@ -303,7 +326,7 @@ class Trainer:
         if not self.dist.is_main:
             return
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        info = {"seed": self.seed, "versions": package_versions(), "config": self.config}
+        info = {"seed": self.seed, "command": self.command, "versions": package_versions(), "config": self.config}
         (self.run_dir / "run_info.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
 
     # ------------------------------------------------------------ checkpoints
@@ -319,11 +342,18 @@ class Trainer:
             "config": self.config,
             "rng_torch": torch.get_rng_state(),
             "skipped_steps": self.skipped_steps,
+            "train_seconds": self.training_seconds(),
+            "command": self.command,
             "versions": package_versions(),
         }
         for hook in self.hooks:
             hook.save_state(payload)
         return payload
+
+    def training_seconds(self) -> float:
+        """Wall seconds spent in the step loop so far (hooks inside it included), over all resumes."""
+        running = time.perf_counter() - self._loop_started if self._loop_started is not None else 0.0
+        return self.train_seconds + running
 
     def save(self) -> Path:
         """Write ``checkpoints/step_<step>.pt`` atomically (rank 0 only) and return its path."""
@@ -347,6 +377,7 @@ class Trainer:
         torch.set_rng_state(data["rng_torch"].cpu())
         self.step = int(data["step"])
         self.skipped_steps = int(data.get("skipped_steps", 0))
+        self.train_seconds = float(data.get("train_seconds", 0.0))
         for hook in self.hooks:
             hook.load_state(data)
 
@@ -441,10 +472,15 @@ class Trainer:
             for hook in self.hooks:  # set-up in order, undone in reverse, also after an error
                 hook.before_train()
                 running.callback(hook.after_train)
-            self._loop()
+            self._loop_started = time.perf_counter()
+            try:
+                self._loop()
+            finally:
+                self.train_seconds, self._loop_started = self.training_seconds(), None
             self.completed = True
         return {"initial": self.metrics.get("initial", {}), "final": self.metrics.get("final", {}),
-                "checkpoint": str(self.checkpoint), "step": self.step, "skipped_steps": self.skipped_steps}
+                "checkpoint": str(self.checkpoint), "step": self.step, "skipped_steps": self.skipped_steps,
+                "train_seconds": self.train_seconds}
 
     def _loader(self) -> DataLoader:
         sampler = StepBatchSampler(len(self.train_set), self.cfg.batch_size, self.seed, self.step, self.cfg.max_steps,

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from siamtrack.data.synthetic import PairConfig, render_pair
+from siamtrack.engine.checkpoint import load_checkpoint
 from siamtrack.export.model_io import load_network
 from siamtrack.export.onnx_export import DEFAULT_OPSET, ExportSpec, export_bundle
 from siamtrack.export.parity import ParityReport
@@ -33,6 +34,25 @@ def spec_from_config(config: dict[str, Any], search_size: int | None = None,
         opset=opset,
         tolerance=tolerance,
     )
+
+
+def training_provenance(checkpoint: str | Path) -> dict[str, Any]:
+    """What ``bundle.json``'s ``source`` records about the run a checkpoint comes from.
+
+    The checkpoint's path and hash, its step, the run's seed, family, training
+    data config, the whole resolved config, the command line that started it
+    (when ``siamtrack-train`` did), the source commit it trained with
+    (``+dirty``: uncommitted changes) and its wall seconds in the step loop.
+    All plain data copied from the (weights-only loaded) checkpoint; nothing in
+    it is ever executed.
+    """
+    data = load_checkpoint(checkpoint)
+    config = data["config"]
+    return {"checkpoint": str(Path(checkpoint).resolve()), "checkpoint_sha256": sha256_file(checkpoint),
+            "step": int(data["step"]), "seed": config.get("seed"), "family": config["model"]["family"],
+            "commit": data.get("versions", {}).get("siamtrack_commit", "unknown"),
+            "command": data.get("command"), "train_seconds": round(float(data.get("train_seconds", 0.0)), 1),
+            "data": config.get("data"), "config": config}
 
 
 def synthetic_pair(spec: ExportSpec, seed: int = 12345) -> tuple[np.ndarray, np.ndarray]:
@@ -71,8 +91,7 @@ def export_checkpoint(checkpoint: str | Path, output: str | Path, search_size: i
         raise ValueError(f"quantize must be null, 'fp32' or 'int8', got {quantize!r}")
     model, config, weights = load_network(checkpoint)
     spec = spec_from_config(config, search_size, tracker_overrides, opset, tolerance)
-    source = {"checkpoint": str(Path(checkpoint).resolve()), "checkpoint_sha256": sha256_file(checkpoint),
-              "weights": weights}
+    source = {**training_provenance(checkpoint), "weights": weights}
     # Quantization runs on the staged fp32 bundle, so a failed int8 check publishes nothing either.
     finish = (lambda folder: quantize_bundle(folder, folder, quantize_config)) if quantize == "int8" else None
     return export_bundle(model, spec, output, real_pair=synthetic_pair(spec), source=source, finish=finish)

@@ -1,0 +1,61 @@
+"""scripts/learning_curve.py end to end on a tiny budget, and the provenance it relies on."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+
+
+@pytest.fixture()
+def curve_module(monkeypatch):
+    monkeypatch.syspath_prepend(str(SCRIPTS))
+    import demo
+    import learning_curve
+
+    # Two short clips per benchmark and NCC only, so the test takes seconds; the code path is the real one.
+    monkeypatch.setitem(demo.BENCHMARKS, "synthetic", dict(seed=5, num_sequences=2, length=8))
+    monkeypatch.setitem(demo.BENCHMARKS, "photos", dict(split="val", seed=5, num_sequences=2, length=8))
+    monkeypatch.delitem(demo.BASELINES, "mil")
+    return learning_curve
+
+
+def run(module, monkeypatch, out: Path, *extra: str) -> dict:
+    monkeypatch.setattr(sys, "argv", ["learning_curve.py", "--seeds", "0", "--points", "2", "--out", str(out),
+                                      *extra, "--", "trainer.max_steps=4", "model.net.backbone.width=0.25",
+                                      "data.search_size=191", "trainer.batch_size=2", "trainer.num_workers=0"])
+    module.main()
+    return json.loads((out / "curve.json").read_text())
+
+
+def test_curve_points_minutes_provenance_and_reuse(curve_module, monkeypatch, tmp_path):
+    result = run(curve_module, monkeypatch, tmp_path)
+    points = result["curve"]["0"]
+    assert [p["step"] for p in points] == [2, 4]
+    assert 0 < points[0]["minutes"] < points[1]["minutes"]
+    assert all(len(p["auc"][b]) == 2 and all(0 <= a <= 1 for a in p["auc"][b])
+               for p in points for b in ("synthetic", "photos"))
+    assert set(result["baselines"]["photos"]) == {"ncc template matching"}
+    assert (tmp_path / "curve.png").stat().st_size > 0
+    table = (tmp_path / "curve.md").read_text()
+    assert "| 2 | 4 |" in table and "ncc template matching" in table
+
+    # bundle.json records where the weights came from (plain data copied from the checkpoint)
+    source = json.loads((tmp_path / "bundles" / "seed0_step_00000004" / "bundle.json").read_text())["source"]
+    assert source["step"] == 4 and source["seed"] == 0 and source["family"] == "siamfc"
+    assert source["train_seconds"] == pytest.approx(points[1]["minutes"] * 60, abs=0.1)
+    assert source["config"]["trainer"]["max_steps"] == 4
+    assert source["data"]["search_size"] == 191
+    assert source["command"].endswith("trainer.num_workers=0 seed=0")
+    assert source["commit"] == "unknown" or len(source["commit"].split("+")[0]) == 40
+
+    # --reuse keeps the runs, bundles and scores already there
+    ckpt = tmp_path / "runs" / "seed0" / "checkpoints" / "step_00000004.pt"
+    before = ckpt.stat().st_mtime_ns
+    again = run(curve_module, monkeypatch, tmp_path, "--reuse")
+    assert ckpt.stat().st_mtime_ns == before
+    assert [p["step"] for p in again["curve"]["0"]] == [2, 4]
