@@ -18,6 +18,7 @@ Usage::
     python scripts/learning_curve.py                       # 5 points, seeds 0 and 1
     python scripts/learning_curve.py --seeds 0 --points 6 -- trainer.max_steps=2000
     python scripts/learning_curve.py --reuse               # keep runs/bundles already under --out
+    python scripts/learning_curve.py --train-only          # train now (quiet machine), evaluate later with --reuse
 
 Heavy (minutes per seed): run it under ``flock /tmp/siamtrack_heavy.lock``.
 """
@@ -164,6 +165,9 @@ def main() -> None:
     ap.add_argument("--points", type=int, default=5, help="checkpoints per run (evenly spaced)")
     ap.add_argument("--out", type=Path, default=ROOT / "outputs" / "curve")
     ap.add_argument("--reuse", action="store_true", help="keep runs, bundles and baseline scores under --out")
+    ap.add_argument("--train-only", action="store_true",
+                    help="train every seed and stop: the minutes are only honest on an otherwise idle machine, "
+                         "evaluation is not timed (run again with --reuse to evaluate)")
     ap.add_argument("overrides", nargs="*", help="siamtrack-train overrides after --, e.g. trainer.max_steps=2000")
     args = ap.parse_args()
     if args.points < 1:
@@ -171,8 +175,11 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     cpu = cpu_name()
     curve = {}
-    for seed in args.seeds:
-        checkpoints = train_seed(seed, args.overrides, args.points, args.out, args.reuse)
+    runs = {seed: train_seed(seed, args.overrides, args.points, args.out, args.reuse) for seed in args.seeds}
+    if args.train_only:
+        print(f"trained {sorted(runs)} under {args.out / 'runs'}; evaluate with --reuse")
+        return
+    for seed, checkpoints in runs.items():
         curve[seed] = [evaluate_checkpoint(c, args.out / "bundles" / f"seed{seed}_{c.stem}", args.reuse)
                        for c in checkpoints]
     baselines = evaluate_baselines(args.out, args.reuse)
