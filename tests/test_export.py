@@ -83,3 +83,16 @@ def test_torch_backend_through_the_registry_equals_the_torch_tracker(exported):
         np.testing.assert_array_equal(run.scores, direct.scores)
     with pytest.raises(ValueError, match="exactly one of model"):
         load_tracker(out, backend="torch")
+
+
+def test_graphs_carry_the_input_convention_in_metadata_props(exported):
+    import onnxruntime as ort
+
+    _, meta, _, out = exported
+    for graph in ("template", "search"):
+        props = ort.InferenceSession(str(out / f"{graph}.onnx")).get_modelmeta().custom_metadata_map
+        assert props["siamtrack.graph"] == graph and props["siamtrack.family"] == "siamfc"
+        assert json.loads(props["siamtrack.input"]) == meta.input.to_dict()
+        assert json.loads(props["siamtrack.input"])["colour_order"] == "BGR"
+        assert json.loads(props["siamtrack.geometry"]) == meta.geometry.to_dict()
+        assert props["siamtrack.format_version"] == str(meta.format_version) and props["siamtrack.head"] == "score_map"

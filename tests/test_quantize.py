@@ -58,6 +58,9 @@ def test_int8_graphs_hold_int8_weights_and_keep_float_io(int8_bundle, fp32_bundl
         model = onnx.load(str(out / f"{name}.onnx"))
         ops = {n.op_type for n in model.graph.node}
         assert {"QuantizeLinear", "DequantizeLinear"} <= ops
+        fp32_props = {p.key: p.value for p in onnx.load(str(fp32_bundle / f"{name}.onnx")).metadata_props}
+        assert fp32_props.items() <= {p.key: p.value for p in model.metadata_props}.items()
+        assert fp32_props["siamtrack.graph"] == name
         int8_weights = [t for t in model.graph.initializer if t.data_type == onnx.TensorProto.INT8]
         assert int8_weights, f"{name}: no int8 weights"
         # Per-channel: some weight scale is a vector (one per output channel).

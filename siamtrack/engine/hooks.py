@@ -47,8 +47,9 @@ if TYPE_CHECKING:
     from siamtrack.engine.trainer import Trainer, TrainerConfig
 
 __all__ = ["Hook", "Interrupted", "RunFolder", "ResumeOrInit", "NonFinitePolicy", "EMA", "TrainLogger",
-           "Validation", "ImageSummaries", "Checkpointer", "ReplicaCheck", "SignalHandler", "FreezeBackbone",
-           "AdversarialStart", "default_hooks", "check_ema_decay", "NONFINITE_POLICIES"]
+           "HParams", "Validation", "ImageSummaries", "Checkpointer", "ReplicaCheck", "SignalHandler",
+           "FreezeBackbone", "AdversarialStart", "default_hooks", "check_ema_decay", "flat_scalars",
+           "NONFINITE_POLICIES"]
 
 # Priorities of the built-in hooks (lower runs first; after_train runs in reverse).
 RUN_FOLDER = 0
@@ -57,6 +58,7 @@ NONFINITE = 20
 AVERAGE = 30
 LOGGING = 40
 REPLICAS = 45
+HPARAMS = 47
 VALIDATION = 50
 IMAGES = 60
 NORMAL = 70
@@ -300,7 +302,8 @@ class EMA(Hook):
 
 # ------------------------------------------------------------------- logging
 class TrainLogger(Hook):
-    """The tqdm bar (loss, lr, pairs/s) and TensorBoard scalars every ``log_every`` steps.
+    """The tqdm bar (loss, lr, pairs/s) and TensorBoard scalars at step 1, every ``log_every`` steps and at
+    the last step (so a run shorter than ``log_every`` still logs; ``log_every=0``: never).
 
     Scalars: ``train/<stat>`` of the task, ``train/grad_norm_<optimiser>``,
     ``train/lr``, ``train/pairs_per_s`` (global pairs, smoothed) and ``train/skipped_steps``.
@@ -330,7 +333,7 @@ class TrainLogger(Hook):
         self.bar.update(1)
         self.bar.set_postfix(loss=f"{t.stats.get('loss', float('nan')):.4f}", lr=f"{lr:.2e}",
                              pairs_s=f"{self._rate:.1f}")
-        if self.log_every and t.step % self.log_every == 0:
+        if self.log_every and (t.step % self.log_every == 0 or t.step in (1, t.cfg.max_steps)):
             for k, v in t.stats.items():
                 t.writer.add_scalar(f"train/{k}", v, t.step)
             for k, v in t.grad_norms.items():
@@ -344,6 +347,39 @@ class TrainLogger(Hook):
             self.bar.close()
             self.bar = None
         self.trainer.close_writer()
+
+
+class HParams(Hook):
+    """TensorBoard's HParams view: every scalar leaf of the run's config next to its final validation metrics.
+
+    Written once, at the end of a completed run (``hparam/<metric>``), into the run's own event folder,
+    so the HParams tab of a sweep's parent folder lists one row per run. Runs between the final
+    validation and the writer's close (see the priorities).
+    """
+
+    priority = HPARAMS
+
+    def after_train(self) -> None:
+        t = self.trainer
+        if not (t.completed and t.dist.is_main):
+            return
+        final = t.metrics.get("final") or {}
+        metrics = {f"hparam/{k}": float(v) for k, v in final.items()} or {"hparam/steps": float(t.step)}
+        t.writer.add_hparams(flat_scalars(t.config), metrics, run_name=".")
+
+
+def flat_scalars(config: Any, prefix: str = "") -> dict[str, bool | int | float | str]:
+    """``{"trainer.max_steps": 800, ...}``: the bool/int/float/str leaves of a nested config (``None`` as ``"null"``)."""
+    if isinstance(config, dict):
+        out: dict[str, bool | int | float | str] = {}
+        for key, value in config.items():
+            out.update(flat_scalars(value, f"{prefix}{key}."))
+        return out
+    if isinstance(config, (list, tuple)):
+        return {prefix[:-1]: str(list(config))} if prefix else {}
+    if config is None:
+        return {prefix[:-1]: "null"}
+    return {prefix[:-1]: config} if isinstance(config, (bool, int, float, str)) else {prefix[:-1]: str(config)}
 
 
 class Validation(Hook):
@@ -460,8 +496,8 @@ class SignalHandler(Hook):
 def default_hooks(cfg: "TrainerConfig") -> list[Hook]:
     """The hooks every run has, from its ``trainer.*`` settings."""
     return [RunFolder(), ResumeOrInit(), NonFinitePolicy(cfg.nonfinite, cfg.max_nonfinite),
-            TrainLogger(cfg.log_every, cfg.progress), Validation(cfg.val_every), ImageSummaries(cfg.images_every),
-            ReplicaCheck(), Checkpointer(cfg.ckpt_every), SignalHandler()]
+            TrainLogger(cfg.log_every, cfg.progress), HParams(), Validation(cfg.val_every),
+            ImageSummaries(cfg.images_every), ReplicaCheck(), Checkpointer(cfg.ckpt_every), SignalHandler()]
 
 
 # -------------------------------------------------------- staged training

@@ -9,6 +9,7 @@ model code.
 
 from __future__ import annotations
 
+import json
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -165,15 +166,32 @@ def _tensor_spec(name: str, shape: list, dtype: str = "float32") -> dict[str, An
     return {"name": name, "shape": shape, "dtype": dtype}
 
 
+def graph_metadata(meta: BundleMeta, graph: str) -> dict[str, str]:
+    """The ONNX ``metadata_props`` of graph ``graph`` (``"template"``/``"search"``): what a tool that reads
+    only the ``.onnx`` file (Netron, ``InferenceSession.get_modelmeta()``) needs to feed it.
+
+    Keys are prefixed ``siamtrack.``; structured values are JSON (``input``: layout, colour order,
+    value range, mean and std; ``geometry``: crop sides, stride, response side, context).
+    """
+    return {"siamtrack.format_version": str(meta.format_version), "siamtrack.family": meta.family,
+            "siamtrack.graph": graph, "siamtrack.version": str(meta.siamtrack_version),
+            "siamtrack.input": json.dumps(meta.input.to_dict(), sort_keys=True),
+            "siamtrack.geometry": json.dumps(meta.geometry.to_dict(), sort_keys=True),
+            "siamtrack.head": meta.head.type}
+
+
 def _export_graph(module: nn.Module, args: tuple, path: Path, input_names: list[str], output_names: list[str],
-                  dynamic_axes: dict, opset: int) -> None:
+                  dynamic_axes: dict, opset: int, metadata: dict[str, str]) -> None:
     # The TorchScript exporter handles the dynamic batch axis of these small conv graphs
     # directly; its deprecation warning is not actionable for users.
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         torch.onnx.export(module, args, str(path), input_names=input_names, output_names=output_names,
                           dynamic_axes=dynamic_axes, opset_version=opset, dynamo=False, do_constant_folding=True)
-    onnx.checker.check_model(onnx.load(str(path)), full_check=True)
+    graph = onnx.load(str(path))
+    onnx.helper.set_model_props(graph, metadata)
+    onnx.checker.check_model(graph, full_check=True)
+    onnx.save(graph, str(path))
 
 
 def build_meta(model: nn.Module, spec: ExportSpec, sig: GraphSignature) -> dict[str, Any]:
@@ -299,10 +317,10 @@ def _write_checked(model: nn.Module, spec: ExportSpec, sig: GraphSignature, meta
     with torch.no_grad():
         kernels = as_tuple(model.template_branch(z))
     _export_graph(_TemplateGraph(model), (z,), out / "template.onnx", ["exemplar"], sig.template_outputs, {},
-                  spec.opset)
+                  spec.opset, graph_metadata(meta, "template"))
     dynamic = {name: {0: "N"} for name in ["search", *sig.search_outputs]}
     _export_graph(_SearchGraph(model), (x, *kernels), out / "search.onnx", ["search", *sig.template_outputs],
-                  sig.search_outputs, dynamic, spec.opset)
+                  sig.search_outputs, dynamic, spec.opset, graph_metadata(meta, "search"))
     report = check_parity(model, out, meta, spec.tolerance, real_pair)
     files = {name: FileEntry(f"{name}.onnx", sha256_file(out / f"{name}.onnx")) for name in ("template", "search")}
     meta = meta.replace(files=files, source=dict(source)) if source else meta.replace(files=files)

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Iterator
 
 import numpy as np
+import onnx
 import onnxruntime as ort
 from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
 from onnxruntime.quantization.shape_inference import quant_pre_process
@@ -122,6 +123,12 @@ def _quantize_graph(src: Path, dst: Path, feeds: list[dict], cfg: QuantizeConfig
     quantize_static(str(pre), str(dst), _FeedReader(feeds), quant_format=QuantFormat.QDQ,
                     activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
                     per_channel=cfg.per_channel, reduce_range=cfg.reduce_range)
+    # Quantization keeps only its own metadata_props; put back the fp32 graph's (input convention etc.).
+    quantized = onnx.load(str(dst))
+    props = {p.key: p.value for p in quantized.metadata_props}
+    props.update({p.key: p.value for p in onnx.load(str(src)).metadata_props})
+    onnx.helper.set_model_props(quantized, props)
+    onnx.save(quantized, str(dst))
 
 
 def _agreement(fp32: Path, int8: Path, s_feeds_fp32: list[dict], t_feeds: list[dict],
