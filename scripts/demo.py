@@ -11,7 +11,8 @@ Steps (each prints what it did):
      trained bundle vs template matching (NCC) and OpenCV's MIL, with the
      per-clip paired bootstrap interval of each difference, plots and JSON.
 
-Usage: ``python scripts/demo.py [extra siamtrack-train overrides...]``
+Usage: ``python scripts/demo.py [extra siamtrack-train overrides...]``; ``python scripts/demo.py --evaluate
+BUNDLE`` prints step 4's table for any bundle (e.g. ``exported/siamfc_photo``).
 """
 
 from __future__ import annotations
@@ -82,7 +83,37 @@ def paired_lines(results: Mapping, trained: str) -> list[str]:
     return lines
 
 
+def evaluate_bundle(bundle: Path, label: str, out: Path, extra: dict | None = None) -> dict:
+    """The demo's table for ``bundle``: both benchmarks, NCC and MIL beside it, paired intervals printed last.
+
+    Writes ``out/<benchmark>/`` (plots, ``results.json``) and returns benchmark -> results.
+    """
+    from siamtrack.eval import evaluate_trackers, print_table, save_json, save_plots
+    from siamtrack.runtime import load_tracker
+
+    summary, everything = [], {}
+    for name in BENCHMARKS:
+        print(f"\none-pass evaluation on the {name} benchmark {BENCHMARKS[name]}", flush=True)
+        results = evaluate_trackers({label: functools.partial(load_tracker, bundle), **baseline_factories()},
+                                    benchmark_sequences(name))
+        print_table(results)
+        save_plots(results, out / name)
+        save_json(results, out / name / "results.json",
+                  extra={"benchmark": {"name": name, **BENCHMARKS[name]}, "bundle": str(bundle), **(extra or {})})
+        summary += [f"{name} ({len(results[label].sequences)} clips):", *paired_lines(results, label)]
+        everything[name] = results
+    print("\nper-clip paired differences, bootstrap 95 % intervals:")
+    print("\n".join(summary))
+    return everything
+
+
 def main() -> None:
+    if sys.argv[1:2] == ["--evaluate"]:  # python scripts/demo.py --evaluate BUNDLE: only the two-benchmark table
+        if len(sys.argv) != 3:
+            sys.exit("usage: python scripts/demo.py --evaluate <bundle folder>")
+        bundle = Path(sys.argv[2])
+        evaluate_bundle(bundle, bundle.name, OUT / "eval_bundles" / bundle.name)
+        return
     shutil.rmtree(RUN, ignore_errors=True)
     cli("siamtrack.cli.train", "experiment=demo", *sys.argv[1:])
     from siamtrack.engine.checkpoint import find_latest
@@ -102,22 +133,7 @@ def main() -> None:
     cli("siamtrack.cli.track", f"bundle={EXPORTED / 'demo'}", f"input={frames_dir}", f"box=[{box}]",
         f"output={OUT / 'track'}")
 
-    from siamtrack.eval import evaluate_trackers, print_table, save_json, save_plots
-    from siamtrack.runtime import load_tracker
-
-    trained = "demo (trained)"
-    summary = []
-    for name in BENCHMARKS:
-        print(f"\none-pass evaluation on the {name} benchmark {BENCHMARKS[name]}", flush=True)
-        results = evaluate_trackers({trained: functools.partial(load_tracker, EXPORTED / "demo"),
-                                     **baseline_factories()}, benchmark_sequences(name))
-        print_table(results)
-        save_plots(results, OUT / "eval" / name)
-        save_json(results, OUT / "eval" / name / "results.json",
-                  extra={"benchmark": {"name": name, **BENCHMARKS[name]}, "checkpoint": str(ckpt)})
-        summary += [f"{name} ({len(results[trained].sequences)} clips):", *paired_lines(results, trained)]
-    print("\nper-clip paired differences, bootstrap 95 % intervals:")
-    print("\n".join(summary))
+    evaluate_bundle(EXPORTED / "demo", "demo (trained)", OUT / "eval", {"checkpoint": str(ckpt)})
     print(f"plots and results.json in {OUT / 'eval'}/<benchmark>; tracked video in {OUT / 'track'}")
 
 
