@@ -6,6 +6,8 @@
 #   exported/bench_tiny first, whose timings say nothing about the demo's full-width network.
 # Each creates .venv on first use (scripts/setup_env.sh) and is fast afterwards.
 PY := .venv/bin/python
+# The committed bundle (README: Shipped bundle); make clean keeps it.
+SHIPPED := exported/siamfc_photo
 BUNDLE ?= $(if $(wildcard exported/demo/bundle.json),exported/demo,exported/bench_tiny)
 
 .PHONY: env demo test install-check bench clean
@@ -36,4 +38,4 @@ bench: env
 	$(PY) -m siamtrack.cli.bench runtime bundle=$(BUNDLE)
 
 clean:
-	rm -rf runs outputs exported/*/ build dist
+	rm -rf runs outputs build dist $(filter-out $(SHIPPED)/,$(wildcard exported/*/))
