@@ -59,3 +59,33 @@ def test_curve_points_minutes_provenance_and_reuse(curve_module, monkeypatch, tm
     again = run(curve_module, monkeypatch, tmp_path, "--reuse")
     assert ckpt.stat().st_mtime_ns == before
     assert [p["step"] for p in again["curve"]["0"]] == [2, 4]
+
+
+def test_source_commit_names_only_siamtrack_own_checkout(monkeypatch, tmp_path):
+    import subprocess
+
+    import siamtrack
+    from siamtrack.engine import trainer
+
+    def commit_for(package_file):
+        monkeypatch.setattr(siamtrack, "__file__", str(package_file))
+        trainer.source_commit.cache_clear()
+        try:
+            return trainer.source_commit()
+        finally:
+            trainer.source_commit.cache_clear()
+
+    repo = tmp_path / "repo"
+    (repo / "siamtrack").mkdir(parents=True)
+    (repo / "siamtrack" / "__init__.py").write_text("")
+    git = ["git", "-C", str(repo), "-c", "user.name=t", "-c", "user.email=t@t"]
+    subprocess.run([*git, "init", "-q"], check=True)
+    subprocess.run([*git, "add", "-A"], check=True)
+    subprocess.run([*git, "commit", "-qm", "x"], check=True)
+    head = subprocess.run([*git, "rev-parse", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
+    assert commit_for(repo / "siamtrack" / "__init__.py") == head
+    # a wheel installed in a venv that lives inside some other repository is not that repository's commit
+    site = repo / "venv" / "lib" / "site-packages" / "siamtrack"
+    site.mkdir(parents=True)
+    assert commit_for(site / "__init__.py") == "unknown"
+    assert commit_for(tmp_path / "elsewhere" / "siamtrack" / "__init__.py") == "unknown"

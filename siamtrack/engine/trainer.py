@@ -57,10 +57,16 @@ def package_versions() -> dict[str, str]:
 def source_commit() -> str:
     """The git commit of the siamtrack source that runs, ``+dirty`` when it has uncommitted changes.
 
-    ``"unknown"`` outside a git checkout (an installed wheel) or without git.
+    ``"unknown"`` outside a git checkout of siamtrack itself (an installed wheel, even in a venv inside some
+    other repository) or without git.
     """
-    where = str(Path(siamtrack.__file__).resolve().parent)
+    package = Path(siamtrack.__file__).resolve().parent
+    where = str(package)
     try:
+        top = subprocess.run(["git", "-C", where, "rev-parse", "--show-toplevel"], capture_output=True, text=True,
+                             timeout=10, check=True).stdout.strip()
+        if Path(top).resolve() != package.parent:  # e.g. a wheel in a venv that sits inside another repository
+            return "unknown"
         sha = subprocess.run(["git", "-C", where, "rev-parse", "HEAD"], capture_output=True, text=True,
                              timeout=10, check=True).stdout.strip()
         dirty = subprocess.run(["git", "-C", where, "status", "--porcelain", "--untracked-files=no"],
