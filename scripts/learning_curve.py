@@ -79,7 +79,6 @@ def train_seed(seed: int, overrides: list[str], points: int, out: Path, reuse: b
 
 def evaluate_checkpoint(checkpoint: Path, bundle: Path, reuse: bool) -> dict:
     """Export ``checkpoint`` to ``bundle`` and return its step, minutes and per-benchmark per-clip AUC."""
-    from siamtrack.engine.checkpoint import load_checkpoint
     from siamtrack.eval import evaluate_trackers
     from siamtrack.export.bundle_from_checkpoint import export_checkpoint
     from siamtrack.runtime import load_tracker
@@ -87,9 +86,8 @@ def evaluate_checkpoint(checkpoint: Path, bundle: Path, reuse: bool) -> dict:
     cached = bundle / "curve_point.json"
     if reuse and cached.is_file():
         return json.loads(cached.read_text())
-    data = load_checkpoint(checkpoint)
-    export_checkpoint(checkpoint, bundle)
-    point = {"step": int(data["step"]), "minutes": float(data.get("train_seconds", 0.0)) / 60.0, "auc": {}}
+    meta, _ = export_checkpoint(checkpoint, bundle)  # bundle.json's source: the checkpoint's step and minutes
+    point = {"step": meta.source["step"], "minutes": meta.source["train_seconds"] / 60.0, "auc": {}}
     for name in BENCHMARKS:
         result = evaluate_trackers({"bundle": functools.partial(load_tracker, bundle)}, benchmark_sequences(name),
                                    progress=False, detection=None)["bundle"]

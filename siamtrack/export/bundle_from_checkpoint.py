@@ -9,7 +9,7 @@ import numpy as np
 
 from siamtrack.data.synthetic import PairConfig, render_pair
 from siamtrack.engine.checkpoint import load_checkpoint
-from siamtrack.export.model_io import load_network
+from siamtrack.export.model_io import network_from_checkpoint
 from siamtrack.export.onnx_export import DEFAULT_OPSET, ExportSpec, export_bundle
 from siamtrack.export.parity import ParityReport
 from siamtrack.export.quantize import QuantizeConfig, quantize_bundle
@@ -36,7 +36,7 @@ def spec_from_config(config: dict[str, Any], search_size: int | None = None,
     )
 
 
-def training_provenance(checkpoint: str | Path) -> dict[str, Any]:
+def training_provenance(checkpoint: str | Path, data: dict[str, Any]) -> dict[str, Any]:
     """What ``bundle.json``'s ``source`` records about the run a checkpoint comes from.
 
     The checkpoint's path and hash, its step, the run's seed, family, training
@@ -45,8 +45,11 @@ def training_provenance(checkpoint: str | Path) -> dict[str, Any]:
     (``+dirty``: uncommitted changes) and its wall seconds in the step loop.
     All plain data copied from the (weights-only loaded) checkpoint; nothing in
     it is ever executed.
+
+    Args:
+        checkpoint: The checkpoint file (its path and hash are recorded).
+        data: Its payload, as ``load_checkpoint(checkpoint)`` returned it.
     """
-    data = load_checkpoint(checkpoint)
     config = data["config"]
     return {"checkpoint": str(Path(checkpoint).resolve()), "checkpoint_sha256": sha256_file(checkpoint),
             "step": int(data["step"]), "seed": config.get("seed"), "family": config["model"]["family"],
@@ -89,9 +92,10 @@ def export_checkpoint(checkpoint: str | Path, output: str | Path, search_size: i
     """
     if quantize not in (None, "fp32", "int8"):
         raise ValueError(f"quantize must be null, 'fp32' or 'int8', got {quantize!r}")
-    model, config, weights = load_network(checkpoint)
+    data = load_checkpoint(checkpoint)
+    model, config, weights = network_from_checkpoint(data, f"checkpoint {checkpoint}")
     spec = spec_from_config(config, search_size, tracker_overrides, opset, tolerance)
-    source = {**training_provenance(checkpoint), "weights": weights}
+    source = {**training_provenance(checkpoint, data), "weights": weights}
     # Quantization runs on the staged fp32 bundle, so a failed int8 check publishes nothing either.
     finish = (lambda folder: quantize_bundle(folder, folder, quantize_config)) if quantize == "int8" else None
     return export_bundle(model, spec, output, real_pair=synthetic_pair(spec), source=source, finish=finish)

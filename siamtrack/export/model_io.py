@@ -62,13 +62,17 @@ def load_network(checkpoint: str | Path, module: str | None = None) -> tuple[nn.
         siamtrack.models.registry.UnsafeConfigError: for a network tree outside the registry.
         KeyError: if the checkpoint lacks the network ``module``.
     """
-    data = load_checkpoint(checkpoint)
+    return network_from_checkpoint(load_checkpoint(checkpoint), f"checkpoint {checkpoint}", module)
+
+
+def network_from_checkpoint(data: dict[str, Any], where: str,
+                            module: str | None = None) -> tuple[nn.Module, dict[str, Any], str]:
+    """:func:`load_network` on a checkpoint payload already loaded with ``load_checkpoint`` (errors name ``where``)."""
     config = data["config"]
-    where = f"checkpoint {checkpoint}"
     net = network_from_config(config, where)
     module = module or config["model"].get("export_module", "model")
     if module not in data["modules"]:
-        raise KeyError(f"checkpoint {checkpoint} has no network {module!r}; it has {sorted(data['modules'])}")
+        raise KeyError(f"{where} has no network {module!r}; it has {sorted(data['modules'])}")
     weights = exported_weights(data["modules"], module)
     net.load_state_dict(data["modules"][weights])
     return net.eval(), config, weights
