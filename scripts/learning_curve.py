@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import functools
 import json
-import platform
 import sys
 from pathlib import Path
 
@@ -40,18 +39,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def cpu_name() -> str:
-    """The CPU model from ``/proc/cpuinfo`` (``platform.processor()`` elsewhere), with the core count."""
-    import os
+    """``"<CPU model>, <N> cores"`` from :func:`siamtrack.bench.report.machine_info` (the benches' own record)."""
+    from siamtrack.bench.report import machine_info
 
-    model = platform.processor() or "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{model}, {len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else os.cpu_count()} cores"
+    info = machine_info()
+    return f"{info['cpu']}, {info['cpu_count']} cores"
 
 
 def train_seed(seed: int, overrides: list[str], points: int, out: Path, reuse: bool) -> list[Path]:
