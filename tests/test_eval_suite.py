@@ -64,6 +64,20 @@ def test_opencv_mil_tracks_a_square():
     assert set(np.unique(result.scores[1:])) <= {0.0, 1.0}
 
 
+@pytest.mark.skipif("mil" not in available_opencv_trackers(), reason="this OpenCV build has no TrackerMIL")
+def test_opencv_mil_is_reproducible_for_a_seed():
+    """MIL draws samples from OpenCV's RNG and Haar features from libc rand(): seeded at init, same boxes."""
+    pytest.importorskip("skimage")
+    from siamtrack.data.sequences import photo_benchmark
+
+    seq = photo_benchmark(split="eval", seed=0, num_sequences=1, length=25)[0]
+    first = run_sequence(OpenCVTracker("mil", seed=0), seq).boxes
+    other = run_sequence(OpenCVTracker("mil", seed=1), seq).boxes  # moves both random states on
+    again = run_sequence(OpenCVTracker("mil", seed=0), seq).boxes
+    np.testing.assert_array_equal(first, again)
+    assert not np.array_equal(first, other)  # the seed is what chooses the draw
+
+
 # ----------------------------------------------------------------------------- bundle overrides
 
 

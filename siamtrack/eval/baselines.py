@@ -20,6 +20,8 @@ All follow the tracker protocol of :mod:`siamtrack.runtime`:
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import functools
 from typing import Callable
 
@@ -175,6 +177,31 @@ def available_opencv_trackers() -> list[str]:
     return out
 
 
+def _c_library_srand() -> Callable[[int], None] | None:
+    """The C library's ``srand``, or ``None`` where it cannot be found (then only OpenCV's own RNG is seeded)."""
+    name = ctypes.util.find_library("c") or ctypes.util.find_library("msvcrt")
+    try:
+        return ctypes.CDLL(name).srand if name else ctypes.CDLL(None).srand
+    except (OSError, AttributeError, TypeError):
+        return None
+
+
+_SRAND = _c_library_srand()
+
+
+def seed_opencv_random(seed: int) -> None:
+    """Seed both random sources OpenCV's trackers draw from, so a baseline run is reproducible.
+
+    MIL (and Boosting) draw their sample positions from the calling thread's
+    ``cv::theRNG()`` and their Haar features from the C library's ``rand()``;
+    unseeded, MIL's one-pass AUC on one 50-frame photo clip moves by up to 0.14
+    from run to run in the same process (measured on the photo benchmark).
+    """
+    cv2.setRNGSeed(int(seed))
+    if _SRAND is not None:
+        _SRAND(int(seed) & 0xFFFFFFFF)
+
+
 class OpenCVTracker:
     """An OpenCV built-in tracker behind the siamtrack protocol.
 
@@ -184,14 +211,19 @@ class OpenCVTracker:
     they give no confidence, so the score is 1 while OpenCV reports success
     and 0 when it reports a loss -- in which case the last box is kept.
 
+    Every ``init`` seeds OpenCV's random sources with ``seed``
+    (:func:`seed_opencv_random`), so the same frames give the same boxes in
+    any process; a different ``seed`` is another draw of the same tracker.
+
     Args:
         name: A key of :data:`OPENCV_TRACKERS` available in this build.
+        seed: Seed of OpenCV's random sources at every ``init``.
 
     Raises:
         ValueError: if the tracker is unknown or not in this OpenCV build.
     """
 
-    def __init__(self, name: str = "mil") -> None:
+    def __init__(self, name: str = "mil", seed: int = 0) -> None:
         if name not in OPENCV_TRACKERS:
             raise ValueError(f"unknown OpenCV tracker {name!r}; known: {sorted(OPENCV_TRACKERS)}")
         self._create = _opencv_factory(name)
@@ -199,6 +231,7 @@ class OpenCVTracker:
             raise ValueError(f"OpenCV {cv2.__version__} has no {OPENCV_TRACKERS[name]} (needs opencv-contrib?); "
                              f"available here: {available_opencv_trackers()}")
         self.name = name
+        self.seed = int(seed)
         self._tracker = None
         self._box: np.ndarray | None = None
 
@@ -208,6 +241,7 @@ class OpenCVTracker:
         self._box = validate_box(box, "init box")
         x, y = int(round(self._box[0])), int(round(self._box[1]))
         w, h = max(1, int(round(self._box[2]))), max(1, int(round(self._box[3])))
+        seed_opencv_random(self.seed)  # before construction: MIL copies the RNG state when it is built
         self._tracker = self._create()  # a fresh object: OpenCV trackers cannot be re-initialised reliably
         self._tracker.init(np.ascontiguousarray(frame), (x, y, w, h))
 
