@@ -7,6 +7,9 @@
 #   siamtrack-eval bundle=exported/demo benchmark=photos baselines=[ncc,mil]   (clips cut from real photos)
 # Sweep tracker hyper-parameters without re-exporting (Hydra multirun; summary after the last job):
 #   siamtrack-eval -m bundle=exported/demo baselines=[] tracker.window_influence=0.1,0.3 sweep.metric=auc
+defaults:
+  - override hydra/job_logging: siamtrack   # messages on the console as text, in <output>/eval.log with time
+  - _self_
 
 bundle: null           # an exported bundle folder or a list of them; null evaluates the baselines only
 name: null             # label(s) in the table and plots, aligned with bundle (default: the folder name)

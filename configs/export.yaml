@@ -3,7 +3,7 @@
 #   siamtrack-export checkpoint=... output=exported/demo_int8 quantize=int8
 # Hydra writes nothing: a failed export must leave the output folder (and a bundle already in it) as it was.
 defaults:
-  - override hydra/job_logging: none
+  - override hydra/job_logging: console   # messages on the console, no log file
   - override hydra/hydra_logging: none
   - _self_
 checkpoint: null     # a step_XXXXXXXX.pt written by siamtrack-train
@@ -23,7 +23,7 @@ tracker: {}          # overrides of the bundle tracker settings, e.g. +tracker.w
 
 hydra:
   run:
-    dir: .           # (see defaults) no .hydra/, no log file
+    dir: .           # (see defaults) no .hydra/, no log file: messages go to the console only
   output_subdir: null
   job:
     chdir: false

@@ -5,7 +5,7 @@
 #       checkpoint=experiments/siamrpn_alex_dwxcorr/model.pth output=exported/pysot_alex
 # Hydra writes nothing: a failed import must leave the output folder (and a bundle already in it) as it was.
 defaults:
-  - override hydra/job_logging: none
+  - override hydra/job_logging: console   # messages on the console, no log file
   - override hydra/hydra_logging: none
   - _self_
 source: null         # siamfc-pytorch (Net(AlexNetV1, SiamFC), RGB) | pysot (siamrpn_alex_dwxcorr, BGR)
@@ -21,7 +21,7 @@ tracker: {}          # overrides of the source's tracker settings, e.g. +tracker
 
 hydra:
   run:
-    dir: .           # (see defaults) no .hydra/, no log file
+    dir: .           # (see defaults) no .hydra/, no log file: messages go to the console only
   output_subdir: null
   job:
     chdir: false

@@ -2,6 +2,9 @@
 #   siamtrack-track bundle=exported/<name> input=<video file | folder of frames> box=[x,y,w,h] output=<dir>
 #   siamtrack-track bundle=exported/<name> input=<...> boxes=[[x,y,w,h],[x,y,w,h]] output=<dir>
 # Runs on the torch-free runtime (numpy + cv2 + onnxruntime).
+defaults:
+  - override hydra/job_logging: siamtrack   # messages on the console as text, in <output>/track.log with time
+  - _self_
 
 bundle: ???          # folder with bundle.json + template.onnx + search.onnx
 input: ???           # video file (cv2.VideoCapture) or folder of images (natural sort order)

@@ -8,6 +8,7 @@ defaults:
   - trainer: default
   - _self_
   - optional experiment: null
+  - override hydra/job_logging: siamtrack   # messages on the console as text, in runs/<run_name>/train.log with time
 
 # Runs land in runs/<run_name>; give a fixed name to resume with trainer.resume=auto.
 run_name: ${model.family}_${now:%Y-%m-%d_%H-%M-%S}
@@ -22,6 +23,8 @@ hydra:
   job:
     chdir: false
   callbacks:
+    settings_check:            # an unknown key or bad value fails here, naming it, before anything is written
+      _target_: siamtrack.cli.train.SettingsCheck
     sweep_summary:             # multirun (-m): writes <sweep dir>/summary.csv of final val metrics
       _target_: siamtrack.engine.sweep.SweepSummary
     run_folder_check:          # a run_name another live siamtrack-train holds fails here, before .hydra/ is written

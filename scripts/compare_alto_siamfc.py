@@ -23,6 +23,7 @@ import torch
 from siamtrack.data.sequences import synthetic_benchmark
 from siamtrack.engine.build import train_export_evaluate
 from siamtrack.eval import print_table
+from siamtrack.logs import log_to_console
 
 ROOT = Path(__file__).resolve().parents[1]
 BENCH = dict(seed=0, num_sequences=8, length=60)
@@ -49,6 +50,7 @@ def main() -> None:
     parser.add_argument("--length", type=int, default=BENCH["length"])
     parser.add_argument("--out", type=Path, default=ROOT / "outputs" / "compare_alto_siamfc")
     args = parser.parse_args()
+    log_to_console()  # siamtrack's messages (training, export), as the apps show them
     torch.set_num_threads(args.threads)
     bench = {**BENCH, "num_sequences": args.num_sequences, "length": args.length}
 

@@ -55,6 +55,7 @@ from pathlib import Path
 import numpy as np
 
 from siamtrack.eval.metrics import aggregate_by_attribute, paired_bootstrap
+from siamtrack.logs import log_to_console
 
 ROOT = Path(__file__).resolve().parents[1]
 #: label -> (run name, Hydra overrides). The rows after the second are options of the full generator.
@@ -183,6 +184,7 @@ def main() -> None:
                         help="pool the per-clip AUCs of earlier runs' results.json files (e.g. two benchmark "
                              "seeds) into one paired test; trains and evaluates nothing")
     args = parser.parse_args()
+    log_to_console()  # siamtrack's messages (training, export), as the apps show them
     if args.pool:
         pool(args.pool)
         return

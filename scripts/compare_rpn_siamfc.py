@@ -45,6 +45,7 @@ from siamtrack.engine.build import RunRecord, train_export_evaluate
 from siamtrack.eval import evaluate_trackers
 from siamtrack.eval.metrics import aggregate, paired_bootstrap
 from siamtrack.export.model_io import load_model
+from siamtrack.logs import log_to_console
 from siamtrack.runtime import load_tracker
 from siamtrack.targets.anchors import AssignConfig, anchor_deltas, assign_targets, box_seeds
 
@@ -181,6 +182,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "outputs" / "compare_rpn_siamfc")
     ap.add_argument("--progress", action="store_true", help="tqdm bars")
     args = ap.parse_args()
+    log_to_console()  # siamtrack's messages (training, export), as the apps show them
 
     shared = [f"optim.lr_end={args.lr_end}"]
     fc_init, rpn_init, pre_seconds = [], [], 0.0

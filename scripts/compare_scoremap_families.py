@@ -25,6 +25,7 @@ from siamtrack.data.sequences import synthetic_benchmark
 from siamtrack.engine.build import RunRecord, train_export_evaluate
 from siamtrack.eval import evaluate_trackers, print_table, save_json
 from siamtrack.eval.baselines import TemplateMatchingTracker
+from siamtrack.logs import log_to_console
 
 ROOT = Path(__file__).resolve().parents[1]
 FAMILIES = ("siamfc", "siamresnet22", "ensemble", "fusion")
@@ -67,6 +68,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "outputs" / "compare_scoremap")
     ap.add_argument("--progress", action="store_true", help="tqdm bars")
     args = ap.parse_args()
+    log_to_console()  # siamtrack's messages (training, export), as the apps show them
 
     sequences = synthetic_benchmark(seed=args.bench_seed, num_sequences=args.num_sequences, length=args.length)
     print(f"\nbenchmark: synthetic, seed {args.bench_seed}, {len(sequences)} clips x {args.length} frames; "

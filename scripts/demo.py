@@ -27,6 +27,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from siamtrack.logs import log_to_console
+
 ROOT = Path(__file__).resolve().parents[1]
 RUN = ROOT / "runs" / "demo"
 EXPORTED = ROOT / "exported"
@@ -108,6 +110,7 @@ def evaluate_bundle(bundle: Path, label: str, out: Path, extra: dict | None = No
 
 
 def main() -> None:
+    log_to_console()  # messages of the library code run here (evaluation), as the apps show them
     if sys.argv[1:2] == ["--evaluate"]:  # python scripts/demo.py --evaluate BUNDLE: only the two-benchmark table
         if len(sys.argv) != 3:
             sys.exit("usage: python scripts/demo.py --evaluate <bundle folder>")

@@ -33,6 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
+from siamtrack.logs import log_to_console
+
 from demo import BASELINES, BENCHMARKS, baseline_factories, benchmark_sequences
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -160,6 +162,7 @@ def main() -> None:
                          "evaluation is not timed (run again with --reuse to evaluate)")
     ap.add_argument("overrides", nargs="*", help="siamtrack-train overrides after --, e.g. trainer.max_steps=2000")
     args = ap.parse_args()
+    log_to_console()  # siamtrack's messages (training, export), as the apps show them
     if args.points < 1:
         sys.exit("learning_curve: --points must be at least 1")
     args.out.mkdir(parents=True, exist_ok=True)

@@ -50,10 +50,10 @@ def test_lasot_reader_blanks_occluded_and_out_of_view_frames_and_follows_the_spl
         load_lasot(tmp_path, "val")
 
 
-def test_lasot_pairs_never_use_occluded_or_out_of_view_frames(tmp_path, capsys):
+def test_lasot_pairs_never_use_occluded_or_out_of_view_frames(tmp_path, caplog):
     write_lasot(tmp_path, splits=False)
     ds = TrackingPairs("lasot", str(tmp_path), length=300, min_size=4.0, **QUIET)
-    out = capsys.readouterr().out
+    out = caplog.text
     assert "3 tracks, 30 frames; using 3 tracks, 24 frames; skipped frames: 6 absent (5 of them occluded" in out
     for i in range(0, 300, 5):
         item = ds[i]
@@ -103,12 +103,12 @@ def test_coco_reader_keeps_boxes_and_skips_crowd_and_empty_ones(tmp_path):
     assert images.frame(1).shape == (SIDE, SIDE, 3)
 
 
-def test_coco_filters_are_counted_and_only_kept_boxes_are_sampled(tmp_path, capsys):
+def test_coco_filters_are_counted_and_only_kept_boxes_are_sampled(tmp_path, caplog):
     path = write_coco(tmp_path)
     ds = StillPairs(str(tmp_path / "images"), str(path), length=50, min_size=8.0)
     assert (f"coco:{tmp_path / 'images'} (instances.json): 3 images, 6 boxes; using 2 boxes in 2 images; skipped "
             "boxes: 1 crowd, 1 empty, 1 too small (<8 px), 0 too large (>2000 px), 1 extreme aspect (>6)"
-            ) in capsys.readouterr().out
+            ) in caplog.text
     assert ds.skipped == {"crowd": 1, "empty": 1, "too_small": 1, "too_large": 0, "extreme_aspect": 1}
     drawn = {ds.sample_object(np.random.default_rng(i)) for i in range(200)}
     assert {int(ds.images.box_ids[k]) for k in drawn} == {101, 105}
@@ -334,7 +334,7 @@ def test_items_are_the_same_across_dataloader_workers(tmp_path):
     assert not torch.equal(coco[0]["search"], other[0]["search"])
 
 
-def test_mix_config_takes_lasot_and_coco(tmp_path, capsys):
+def test_mix_config_takes_lasot_and_coco(tmp_path, caplog):
     from hydra.utils import instantiate
 
     write_lasot(tmp_path / "lasot")
@@ -346,7 +346,7 @@ def test_mix_config_takes_lasot_and_coco(tmp_path, capsys):
     mix = instantiate(cfg.data.train)
     assert mix.names == ["synthetic", "lasot", "coco"]
     np.testing.assert_allclose(mix.weights, [0.25, 0.25, 0.5])
-    out = capsys.readouterr().out
+    out = caplog.text
     assert "source 'got10k' has no root set, left out" in out and "lasot:" in out and "(train)" in out
     coco = mix.datasets[2]
     assert isinstance(coco, StillPairs) and coco.config.shift == 64.0 and coco.config.min_size == 8.0

@@ -18,7 +18,7 @@ def fake_track(name: str, boxes) -> Sequence:
     return Sequence(name=name, boxes=boxes, frame_paths=[f"/nonexistent/{name}/{i}.jpg" for i in range(len(boxes))])
 
 
-def test_sampler_respects_the_frame_range_and_skips_bad_frames(capsys):
+def test_sampler_respects_the_frame_range_and_skips_bad_frames(caplog):
     n = 300
     boxes = np.tile([10.0, 10.0, 30.0, 20.0], (n, 1))
     boxes[50:60] = np.nan  # absent
@@ -27,7 +27,7 @@ def test_sampler_respects_the_frame_range_and_skips_bad_frames(capsys):
     boxes[200:203, 2:] = [900.0, 900.0]  # too large (> 500 px)
     ds = TrackingPairs(sequences=[fake_track("a", boxes), fake_track("short", [[1, 1, 20, 20]])],
                        frame_range=20, max_size=500.0, name="fake")
-    out = capsys.readouterr().out
+    out = caplog.text
     assert ("fake: 2 tracks, 301 frames; using 1 tracks, 277 frames; skipped frames: 10 absent, 0 low cover, "
             "5 too small (<8 px), 3 too large (>500 px), 5 extreme aspect (>6); 1 tracks with < 2 usable frames "
             "dropped") in out
@@ -68,10 +68,10 @@ def test_real_negatives_come_from_another_track(tmp_path):
     assert bool(item["negative"]) and float(item["box"][0] + item["box"][2]) < 0
 
 
-def test_synthetic_only_options_are_ignored_with_a_note_and_unknown_ones_refused(tmp_path, capsys):
+def test_synthetic_only_options_are_ignored_with_a_note_and_unknown_ones_refused(tmp_path, caplog):
     write_got10k(tmp_path, n=2, length=6)
     TrackingPairs("got10k", str(tmp_path), length=2, frame_size=[160, 160], min_size=4.0)
-    assert "synthetic-only option(s) ['frame_size'] ignored" in capsys.readouterr().out
+    assert "synthetic-only option(s) ['frame_size'] ignored" in caplog.text
     with pytest.raises(TypeError, match="frame_rnage"):
         TrackingPairs("got10k", str(tmp_path), frame_rnage=3)
 
@@ -105,14 +105,14 @@ def test_mixture_forwards_the_training_progress_to_a_source_with_a_curriculum():
     assert torch.equal(mix[(k_plain, 0.0)]["search"], mix[k_plain]["search"])  # no curriculum: progress unused
 
 
-def test_mix_config_leaves_out_sources_without_a_root(tmp_path, capsys):
+def test_mix_config_leaves_out_sources_without_a_root(tmp_path, caplog):
     from hydra.utils import instantiate
 
     write_got10k(tmp_path, n=2, length=6)
     cfg = compose_train("data=mix", f"data.got10k_root={tmp_path}")
     mix = instantiate(cfg.data.train)
     assert mix.names == ["synthetic", "got10k"]
-    assert "source 'vid' has no root set, left out" in capsys.readouterr().out
+    assert "source 'vid' has no root set, left out" in caplog.text
     assert mix[0]["search"].shape == (3, 255, 255)
 
 

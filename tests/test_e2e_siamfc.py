@@ -18,14 +18,21 @@ def run(module: str, *args: str, env) -> subprocess.CompletedProcess:
     return proc
 
 
-def test_train_export_track(tmp_path: Path, subprocess_env):
+def test_train_export_track(tmp_path: Path, subprocess_env, caplog):
     run("siamtrack.cli.train", "experiment=tiny", f"hydra.run.dir={tmp_path}/run", env=subprocess_env)
     ckpt = tmp_path / "run/checkpoints/step_00000004.pt"
-    assert ckpt.is_file()
+    assert ckpt.is_file() and "val @ step 4" in (tmp_path / "run/train.log").read_text()
 
     exported = run("siamtrack.cli.export", f"checkpoint={ckpt}", f"output={tmp_path}/bundle",
                    "+tracker.window_influence=0.3", env=subprocess_env)
-    assert "parity vs PyTorch" in exported.stdout
+    # The parity report is logged: on the console as plain lines, and no log file (export writes no run folder).
+    assert any(line.startswith("parity vs PyTorch") for line in exported.stdout.splitlines())
+    assert f"wrote bundle {tmp_path / 'bundle'}" in exported.stdout and not (ROOT / "export.log").exists()
+    from siamtrack.cli.export import _export
+    from siamtrack.configs import compose_config
+
+    _export(compose_config("export", [f"checkpoint={ckpt}", f"output={tmp_path}/again"]))
+    assert any(r.name == "siamtrack.cli.export" and "parity vs PyTorch" in r.getMessage() for r in caplog.records)
     meta = load_bundle_meta(tmp_path / "bundle").to_dict()
     assert meta["family"] == "siamfc" and meta["tracker"]["window_influence"] == 0.3
 
@@ -38,6 +45,7 @@ def test_train_export_track(tmp_path: Path, subprocess_env):
     run("siamtrack.cli.track", f"bundle={tmp_path}/bundle", f"input={frames}", f"box=[{x},{y},{w},{h}]",
         f"output={tmp_path}/track", "show_progress=false", env=subprocess_env)
     boxes = np.loadtxt(tmp_path / "track/boxes.txt", delimiter=",", ndmin=2)
+    assert "tracked 10 frames at" in (tmp_path / "track/track.log").read_text()  # Hydra's log beside the results
     assert boxes.shape == (10, 4) and np.isfinite(boxes).all() and (boxes[:, 2:] > 0).all()
 
 

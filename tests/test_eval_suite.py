@@ -209,7 +209,8 @@ def test_cli_bundles_baselines_vot_attributes(tmp_path, toy_bundle, subprocess_e
                     "vot.eao_range=[2,10]", f"output={out}", f"hydra.run.dir={tmp_path / 'h'}"],
                    tmp_path, subprocess_env)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    assert "ghost" in proc.stderr                                   # unknown names in the attributes file
+    # unknown names in the attributes file: a logged warning, on the console and in Hydra's eval.log
+    assert "warning: " in proc.stdout and "ghost" in proc.stdout and "ghost" in (tmp_path / "h/eval.log").read_text()
     for col in ("AUC", "NP@.2", "EAO", "F1max"):
         assert col in proc.stdout
     data = json.loads((out / "results.json").read_text())
@@ -275,7 +276,7 @@ def test_load_attributes_formats(tmp_path):
     ("vid", lambda root: write_vid(root, split="val"),
      ["ILSVRC2015_VID_val_0000/ILSVRC2015_val_00000000/0", "ILSVRC2015_VID_val_0000/ILSVRC2015_val_00000000/3"]),
 ])
-def test_eval_cli_reads_every_training_layout(benchmark, write, names, tmp_path, toy_bundle, capsys, monkeypatch):
+def test_eval_cli_reads_every_training_layout(benchmark, write, names, tmp_path, toy_bundle, caplog, monkeypatch):
     # siamtrack-eval's own config and entry function, composed in-process (a subprocess adds seconds); the
     # plots (seconds of matplotlib, checked by the tests above) are left out.
     from hydra import compose, initialize_config_dir
@@ -292,10 +293,10 @@ def test_eval_cli_reads_every_training_layout(benchmark, write, names, tmp_path,
     with initialize_config_dir(config_dir=CONFIG_DIR, version_base="1.3"):
         cfg = compose("eval", overrides=overrides)
     cli._eval(cfg)
-    stdout = capsys.readouterr().out
-    assert f"benchmark {benchmark}: {len(names)} sequences" in stdout
+    logged = caplog.text  # what was read, as the app's console and eval.log show it
+    assert f"benchmark {benchmark}: {len(names)} sequences" in logged
     # VID's track 3 appears in frame 2: it is evaluated from there
-    assert ("1 sequence(s) whose target appears after frame 0 start at its first box" in stdout) == (benchmark == "vid")
+    assert ("1 sequence(s) whose target appears after frame 0 start at its first box" in logged) == (benchmark == "vid")
     trackers = json.loads((out / "results.json").read_text())["trackers"]
     assert list(trackers) == ["toy", "static"]
     assert [s["name"] for s in trackers["toy"]["sequences"]] == names

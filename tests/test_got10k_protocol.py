@@ -190,7 +190,7 @@ def test_repetitions_are_pooled_like_the_toolkit(toolkit, tmp_path):
     assert got.speed_fps == pytest.approx(overall["speed_fps"], rel=1e-9)
 
 
-def test_siamtrack_eval_benchmark_got10k(toolkit, tmp_path, capsys, monkeypatch):
+def test_siamtrack_eval_benchmark_got10k(toolkit, tmp_path, capsys, caplog, monkeypatch):
     # siamtrack-eval's own config and entry function (composed in-process: a subprocess adds seconds; the
     # plots, seconds of matplotlib checked in test_eval_suite.py, are left out).
     from hydra import compose, initialize_config_dir
@@ -207,8 +207,8 @@ def test_siamtrack_eval_benchmark_got10k(toolkit, tmp_path, capsys, monkeypatch)
                                          "split=val", "protocols=[ope]", f"output={out}", "progress=false"])
     cli._eval(cfg)
     stdout = capsys.readouterr().out
-    assert stdout.splitlines()[0] == "benchmark got10k: 3 sequences, 18 frames"  # what was read, then the table
-    header = stdout.splitlines()[1].split()
+    assert "benchmark got10k: 3 sequences, 18 frames" in [r.getMessage() for r in caplog.records]  # what was read
+    header = stdout.splitlines()[0].split()  # then the table, on stdout
     assert header[:9] == ["tracker", "AUC", "P@20", "NP@.2", "SR@.5", "CLE", "AO", "SR0.50", "SR0.75"]
     assert "GOT-10k protocol" in stdout
     static = json.loads((out / "results.json").read_text())["trackers"]["static"]["got10k"]["aggregate"]

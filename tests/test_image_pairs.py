@@ -87,12 +87,12 @@ def test_the_label_is_the_transformed_object_exactly(tmp_path):
         assert torch.equal(ds[index]["search"], torch.from_numpy(pair["search"].transpose(2, 0, 1).copy()).float())
 
 
-def test_broken_files_are_skipped_and_named_and_empty_or_missing_folders_fail(tmp_path, capsys):
+def test_broken_files_are_skipped_and_named_and_empty_or_missing_folders_fail(tmp_path, caplog):
     folder = write_photos(tmp_path / "photos", n=2)
     data = (folder / "photo0.jpg").read_bytes()
     (folder / "broken.jpg").write_bytes(data[: len(data) // 3])
     ds = ImagePairs(str(folder), length=4, **SMALL)
-    out = capsys.readouterr().out
+    out = caplog.text
     assert "2 of 3 files used" in out and "skipped 1 unreadable: broken.jpg" in out
     assert ds.library.names == ["photo0.jpg", "sub/photo1.jpg"]
     ds[0]
@@ -144,11 +144,11 @@ def test_trainer_trains_on_a_photo_folder(tmp_path):
     assert result["step"] == 3 and np.isfinite(result["final"]["loss"])
 
 
-def test_mix_takes_photos_only_when_a_root_is_given(tmp_path, capsys):
+def test_mix_takes_photos_only_when_a_root_is_given(tmp_path, caplog):
     from hydra.utils import instantiate
 
     mix = instantiate(compose_train("data=mix").data.train)
-    assert "images" not in mix.names and "source 'images' has no root set, left out" in capsys.readouterr().out
+    assert "images" not in mix.names and "source 'images' has no root set, left out" in caplog.text
     mix = instantiate(compose_train("data=mix", f"data.images_root={write_photos(tmp_path, n=2)}").data.train)
     assert mix.names == ["synthetic", "images"]
     k = next(i for i in range(64) if mix.source_of(i)[0] == 1)

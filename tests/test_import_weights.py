@@ -613,12 +613,12 @@ def _compose_import(*overrides: str):
         return compose("import", overrides=list(overrides))
 
 
-def test_cli_prints_the_parity_report_and_the_bundle(tmp_path, capsys, pysot_files):
+def test_cli_logs_the_parity_report_and_the_bundle(tmp_path, caplog, pysot_files):
     _, config, ckpt = pysot_files
     out = tmp_path / "cli_bundle"
     args = ("source=pysot", f"checkpoint={ckpt}", f"config={config}", f"output={out}")
     _import(_compose_import(*args, "search_size=191", "+tracker.window_influence=0.3"))
-    text = capsys.readouterr().out
+    text = caplog.text
     assert "parity vs PyTorch" in text and "synthetic pair search cls N=3" in text
     assert f"wrote bundle {out.resolve()} (pysot -> siamrpn, BGR 0-255, search 191, response 9x9)" in text
     assert json.loads((out / "bundle.json").read_text())["tracker"]["window_influence"] == 0.3

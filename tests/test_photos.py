@@ -149,7 +149,7 @@ def test_photo_clip_ground_truth_is_the_pasted_object(tmp_path):
             np.testing.assert_allclose(found, box, atol=1.0)  # a pixel at alpha 0.50x may round either way
 
 
-def test_eval_cli_runs_the_photo_benchmark_and_records_its_photos(tmp_path, capsys, monkeypatch):
+def test_eval_cli_runs_the_photo_benchmark_and_records_its_photos(tmp_path, caplog, monkeypatch):
     import json
 
     from hydra import compose, initialize_config_dir
@@ -163,7 +163,7 @@ def test_eval_cli_runs_the_photo_benchmark_and_records_its_photos(tmp_path, caps
         cfg = compose("eval", overrides=["bundle=null", "benchmark=photos", "num_sequences=2", "length=6",
                                          "baselines=[ncc]", "protocols=[ope]", f"output={tmp_path}", "progress=false"])
     cli._eval(cfg)
-    out = capsys.readouterr().out
+    out = caplog.text
     assert "photo benchmark: 2 clips cut from split eval" in out and "eval (photo benchmark only)" in out
     record = json.loads((tmp_path / "results.json").read_text())["photos"]
     assert record["split"] == "eval" and record["used"] and set(record["used"]) <= set(PHOTO_SPLITS["eval"])

@@ -1,6 +1,7 @@
 """The training loop: resume with a curriculum, optimisers, schedules, hooks from config, non-finite stop,
-checkpoints, CLI errors."""
+checkpoints, CLI errors and the job log."""
 
+import re
 import shutil
 import subprocess
 
@@ -172,3 +173,19 @@ def test_cli_trains_and_rejects_unknown_keys(tmp_path, subprocess_env):
     bad = subprocess.run(cmd + ["trainer.bogus_key=1"], cwd=ROOT, env=subprocess_env, capture_output=True,
                          text=True, timeout=300)
     assert bad.returncode != 0 and "bogus_key" in bad.stderr
+
+
+def test_cli_logs_to_the_console_and_to_the_job_log(tmp_path, subprocess_env):
+    run = tmp_path / "run"
+    proc = subprocess.run([PYTHON, "-m", "siamtrack.cli.train", "experiment=tiny", f"hydra.run.dir={run}",
+                           "trainer.max_steps=2"], cwd=ROOT, env=subprocess_env, capture_output=True, text=True,
+                          timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    job_log = (run / "train.log").read_text()  # Hydra's <hydra.job.name>.log in the run folder
+    checkpoint = run / "checkpoints" / "step_00000002.pt"
+    for message in ("val @ step 0: peak_error_px", "val @ step 2: peak_error_px", f"saved checkpoint {checkpoint}",
+                    f"checkpoint: {checkpoint}", "validation before -> after training:"):
+        # the console shows the message as its own line, as print did; the file adds time, logger and level
+        assert any(line.startswith(message) for line in proc.stdout.splitlines()), message
+        assert re.search(r"^\[\d{4}-\d\d-\d\d [\d:,]+\]\[[\w.]+\]\[INFO\] - " + re.escape(message), job_log, re.M), \
+            message

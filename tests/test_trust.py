@@ -222,7 +222,7 @@ def test_bench_runtime_reports_a_checkpoint_other_than_the_exported_one(good_che
     assert _source_model({"checkpoint_sha256": sha256_file(good_checkpoint)}, str(good_checkpoint))[2] is None
 
 
-def test_resume_and_init_from_a_hostile_checkpoint_load_tensors_only(run_config, victims, tmp_path, capsys):
+def test_resume_and_init_from_a_hostile_checkpoint_load_tensors_only(run_config, victims, tmp_path, caplog):
     base = build_trainer(compose_train("trainer.max_steps=1", "data.val=null"), tmp_path / "base").state()
     net = hostile_net("all", run_config, victims)[0]
     ckpt = hostile_checkpoint(tmp_path / "hostile.pt", net, run_config, base=base)
@@ -230,7 +230,8 @@ def test_resume_and_init_from_a_hostile_checkpoint_load_tensors_only(run_config,
         trainer = build_trainer(compose_train("trainer.max_steps=1", "data.val=null", f"trainer.{setting}={ckpt}"),
                                 tmp_path / setting)
         assert trainer.fit()["step"] == 1
-        assert message in capsys.readouterr().out
+        assert message in caplog.text
+        caplog.clear()
         assert victims.untouched()
 
 
@@ -401,7 +402,8 @@ def train_cli(monkeypatch, *args: str) -> int | str | None:
     return stopped.value.code
 
 
-def test_a_second_run_on_a_held_folder_fails_naming_the_first(tmp_path, subprocess_env, capsys, monkeypatch):
+def test_a_second_run_on_a_held_folder_fails_naming_the_first(tmp_path, subprocess_env, capsys, caplog,
+                                                              monkeypatch):
     run = tmp_path / "run"
     (run / ".hydra").mkdir(parents=True)
     (run / ".hydra/config.yaml").write_text("first run\n")
@@ -427,9 +429,9 @@ def test_a_second_run_on_a_held_folder_fails_naming_the_first(tmp_path, subproce
     # SIGKILLed: its lock and a killed write's temporary are left; the next run takes over and cleans up.
     (run / "checkpoints/step_00000004.pt.x1y2.tmp").write_bytes(b"half a checkpoint")
     (run / "checkpoints/step_00000002.pt").unlink()
-    capsys.readouterr()
+    caplog.clear()
     build_trainer(compose_train("trainer.max_steps=1", "data.val=null"), run).fit()
-    out = capsys.readouterr().out
+    out = caplog.text
     assert f"taking over the stale lock {run / LOCK_FILE} of pid {holder.pid}" in out
     assert "removed 1 stale temporary file(s)" in out
     assert not list((run / "checkpoints").glob("*.tmp")) and not (run / LOCK_FILE).exists()

@@ -5,7 +5,7 @@
 # SiamRPN++ train on COCO/DET): the search crop shifted by up to +-shift crop px, stretched by +-stretch, its
 # width stretched by up to 1+aspect_jitter, the pair mirrored with flip_prob, appearance effects per crop.
 # Crowd and zero-size boxes are left out by the reader; too small / too large / extreme-aspect boxes by the
-# thresholds below (counts printed at start-up). Validation: held-out synthetic pairs (_base/val_synthetic.yaml).
+# thresholds below (counts logged at start-up). Validation: held-out synthetic pairs (_base/val_synthetic.yaml).
 defaults:
   - _base/val_synthetic@val
   - _self_

@@ -1,5 +1,5 @@
 # A weighted mixture of pair sources, synthetic included. A source whose root is null (or weight 0)
-# is left out with a printed line, so one file serves any subset of datasets:
+# is left out with a logged line, so one file serves any subset of datasets:
 #   siamtrack-train data=mix data.got10k_root=/data/GOT-10k data.vid_root=/data/ILSVRC2015
 #   siamtrack-train data=mix data.got10k_root=/data/GOT-10k data.train.sources.synthetic.weight=0.5
 # Sources keep the pair defaults of their class (siamtrack.data.pairs.RealPairConfig: those of data=got10k);

@@ -30,8 +30,8 @@ import numpy as np
 
 from siamtrack.cli._hydra import format_groups, require_train_extra, run_hydra
 
-#: Hydra settings for tools that only read configs: no run folder, no .hydra/, no log file.
-QUIET_HYDRA = ["hydra.run.dir=.", "hydra.output_subdir=null", "hydra/job_logging=disabled",
+#: Hydra settings for tools that only read configs: no run folder, no .hydra/, no log file (messages on the console).
+QUIET_HYDRA = ["hydra.run.dir=.", "hydra.output_subdir=null", "hydra/job_logging=console",
                "hydra/hydra_logging=disabled"]
 
 

@@ -35,7 +35,7 @@ dataset registry and its readers are numpy + cv2).
 from __future__ import annotations
 
 import functools
-import sys
+import logging
 from pathlib import Path
 from typing import Callable
 
@@ -51,6 +51,8 @@ from siamtrack.eval.detection import DetectionSettings
 from siamtrack.eval.report import print_table, save_csv, save_json, save_plots
 from siamtrack.eval.runner import Tracker, evaluate_trackers
 from siamtrack.eval.vot import VotSettings
+
+log = logging.getLogger(__name__)
 
 _PROTOCOLS = ("ope", "vot", "got10k")
 
@@ -82,7 +84,7 @@ def load_benchmark(cfg: DictConfig) -> tuple[Reader, list[Sequence], dict | None
     reader, and so do the config keys named in its ``options`` that are not
     null (``seed``, ``num_sequences``, ``length``, ``photo_split``). A track
     that starts later than its video (VID) is evaluated from its first box.
-    Prints what was read; ``attributes`` (a tags file) then re-tags the sequences.
+    Logs what was read; ``attributes`` (a tags file) then re-tags the sequences.
 
     Returns:
         The reader, its sequences, and what its ``describe`` records for ``results.json`` (or ``None``).
@@ -95,12 +97,11 @@ def load_benchmark(cfg: DictConfig) -> tuple[Reader, list[Sequence], dict | None
     root, report = cfg.get("root"), LoadReport()
     sequences = _from_first_box(reader(root, split=cfg.get("split") or reader.eval_split, report=report, **options),
                                 report)
-    print(f"benchmark {reader.name}: {report.sequences} sequences, {report.frames} frames"
-          + "".join(f"\n  note: {n}" for n in report.notes), flush=True)
+    report.log(log, f"benchmark {reader.name}: {report.sequences} sequences, {report.frames} frames")
     if cfg.get("attributes"):
         unknown = apply_attributes(sequences, load_attributes(cfg.attributes))
         if unknown:
-            print(f"warning: {cfg.attributes} names sequences not in the benchmark: {unknown}", file=sys.stderr)
+            log.warning(f"{cfg.attributes} names sequences not in the benchmark: {unknown}")
     return reader, sequences, reader.describe(sequences, root, **options) if reader.describe else None
 
 
@@ -217,7 +218,7 @@ def _eval(cfg: DictConfig) -> None:
     if record is not None:  # what the data was made from (photos: the photos' digests)
         extra[reader.name] = record
     path = save_json(results, out / "results.json", extra=extra)
-    print(f"wrote {path.name}, {', '.join(p.name for p in csvs + plots)} to {out}")
+    log.info(f"wrote {path.name}, {', '.join(p.name for p in csvs + plots)} to {out}")
 
 
 def main() -> None:

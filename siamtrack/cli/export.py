@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import sys
 from pathlib import Path
 
@@ -15,6 +16,7 @@ from siamtrack.export.quantize import QuantizationError, QuantizeConfig
 from siamtrack.models.registry import UnsafeConfigError
 from siamtrack.runtime.bundle import BundleError
 
+log = logging.getLogger(__name__)
 
 #: Errors reported as one ``error: ...`` message (exit code 1) instead of a traceback; the
 #: output folder is unchanged whenever one of them is raised.
@@ -34,14 +36,15 @@ def _export(cfg: DictConfig) -> None:
     except REPORTED_ERRORS as exc:
         text = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         sys.exit(f"error: {text}\nnothing was written to {Path(cfg.output)}")
-    print(report)
+    log.info(report)
     if meta.precision == "int8":
         agree = meta.quantization["fp32_agreement"]
-        print(f"int8 (QDQ, per-channel weights, {meta.quantization['calibration_pairs']} calibration pairs): "
-              f"response correlation with fp32 {agree['correlation_mean']:.4f} (min {agree['correlation_min']:.4f}), "
-              f"peak {agree['peak_distance_cells_mean']:.2f} cells apart on {agree['pairs']} held-out pairs")
+        log.info(f"int8 (QDQ, per-channel weights, {meta.quantization['calibration_pairs']} calibration pairs): "
+                 f"response correlation with fp32 {agree['correlation_mean']:.4f} (min "
+                 f"{agree['correlation_min']:.4f}), peak {agree['peak_distance_cells_mean']:.2f} cells apart on "
+                 f"{agree['pairs']} held-out pairs")
     side = meta.geometry.response_size
-    print(f"wrote bundle {Path(cfg.output).resolve()} ({meta.family}, response {side}x{side})")
+    log.info(f"wrote bundle {Path(cfg.output).resolve()} ({meta.family}, response {side}x{side})")
 
 
 def main() -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import sys
 from pathlib import Path
 
@@ -11,6 +12,8 @@ from siamtrack.cli._hydra import run_hydra
 from siamtrack.export.importers import IMPORTERS, WeightImportError, import_weights
 from siamtrack.export.parity import ParityError
 from siamtrack.runtime.bundle import BundleError
+
+log = logging.getLogger(__name__)
 
 USAGE = ("usage: siamtrack-import source=siamfc-pytorch checkpoint=<state_dict.pth> output=exported/<name>\n"
          "       siamtrack-import source=pysot config=<experiments/.../config.yaml> checkpoint=<model.pth> "
@@ -28,11 +31,11 @@ def _import(cfg: DictConfig) -> None:
                                       tolerance=cfg.tolerance, **options)
     except (WeightImportError, ParityError, BundleError) as err:  # the export publishes nothing on failure
         sys.exit(f"error: {err}\nnothing was written to {Path(cfg.output)}")
-    print(report)
+    log.info(report)
     geo, spec = meta.geometry, meta.input
-    print(f"wrote bundle {Path(cfg.output).resolve()} ({cfg.source} -> {meta.family}, "
-          f"{spec.colour_order} {spec.range[0]}-{spec.range[1]}, "
-          f"search {geo.search_size}, response {geo.response_size}x{geo.response_size})")
+    log.info(f"wrote bundle {Path(cfg.output).resolve()} ({cfg.source} -> {meta.family}, "
+             f"{spec.colour_order} {spec.range[0]}-{spec.range[1]}, "
+             f"search {geo.search_size}, response {geo.response_size}x{geo.response_size})")
 
 
 def main() -> None:

@@ -32,6 +32,7 @@ torch-free runtime only.
 
 from __future__ import annotations
 
+import logging
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -50,6 +51,8 @@ from siamtrack.runtime.video import FrameReader, VideoSink, draw_box, target_col
 
 __all__ = ["MultiTrackResult", "parse_box", "parse_boxes", "track_multi", "write_multi_results", "write_results",
            "main"]
+
+log = logging.getLogger(__name__)
 
 _USAGE = ("usage: siamtrack-track bundle=exported/<name> input=<video|folder> box=[x,y,w,h] output=<dir> "
           "(or boxes=[[x,y,w,h],[x,y,w,h]] for several targets)")
@@ -244,13 +247,13 @@ def _track_many(cfg, boxes: np.ndarray, reader: FrameReader, output: Path, provi
 
 
 def _report_skipped(reader: FrameReader, output: Path) -> None:
-    """Print how many bad frames ``on_bad_frame=skip`` left out and list them in ``skipped_frames.txt``."""
+    """Log how many bad frames ``on_bad_frame=skip`` left out and list them in ``skipped_frames.txt``."""
     if reader.skipped:
         (output / "skipped_frames.txt").write_text("".join(f"{p.name}\n" for p in reader.skipped))
-        print(f"skipped {len(reader.skipped)} unreadable frame(s) (listed in {output / 'skipped_frames.txt'}); "
-              "boxes.txt has one line per frame that was tracked")
+        log.warning(f"skipped {len(reader.skipped)} unreadable frame(s) (listed in {output / 'skipped_frames.txt'}); "
+                    "boxes.txt has one line per frame that was tracked")
     if not reader.is_folder and len(reader) and reader.decoded < len(reader):
-        print(f"note: the video reports {len(reader)} frames, {reader.decoded} decoded")
+        log.warning(f"the video reports {len(reader)} frames, {reader.decoded} decoded")
 
 
 def _track(cfg) -> None:
@@ -278,8 +281,8 @@ def _run_track(cfg) -> None:
     if len(boxes) > 1:
         result = _track_many(cfg, boxes, reader, output, providers)
         _report_skipped(reader, output)
-        print(f"tracked {len(boxes)} targets over {len(result.boxes)} frames at {result.fps:.1f} FPS "
-              f"(tracking time only); results in {output}")
+        log.info(f"tracked {len(boxes)} targets over {len(result.boxes)} frames at {result.fps:.1f} FPS "
+                 f"(tracking time only); results in {output}")
         return
     tracker = load_tracker(cfg.bundle, providers=providers, threads=cfg.threads)
 
@@ -294,8 +297,7 @@ def _run_track(cfg) -> None:
                                   progress)
     write_results(result, output)
     _report_skipped(reader, output)
-    print(f"tracked {len(result.boxes)} frames at {result.fps:.1f} FPS (tracking time only); "
-          f"results in {output}")
+    log.info(f"tracked {len(result.boxes)} frames at {result.fps:.1f} FPS (tracking time only); results in {output}")
 
 
 def main() -> None:

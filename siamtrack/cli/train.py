@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 from typing import Any
@@ -11,7 +12,7 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from siamtrack.cli._hydra import run_hydra
-from siamtrack.engine.build import build_trainer, check_moved_keys
+from siamtrack.engine.build import build_trainer, check_moved_keys, check_train_config
 from siamtrack.engine.checkpoint import CheckpointError
 from siamtrack.engine.distributed import shutdown_distributed
 from siamtrack.engine.run_lock import RunLockError, acquire_run_lock, check_run_folder_free, release_run_lock
@@ -19,8 +20,26 @@ from siamtrack.engine.settings import ConfigError
 from siamtrack.engine.sweep import write_final_metrics
 from siamtrack.engine.tasks import NonFiniteLossError
 
+log = logging.getLogger(__name__)
+
 #: Errors ``siamtrack-train`` reports as one line (exit code 1) instead of a traceback.
 REPORTED_ERRORS = (ConfigError, CheckpointError, RunLockError, NonFiniteLossError)
+
+
+class SettingsCheck(Callback):
+    """Hydra callback (``configs/train.yaml``): refuse a bad config before Hydra writes anything.
+
+    An unknown key, a moved one or a bad value (:func:`~siamtrack.engine.build.check_train_config`)
+    ends the run as one ``error:`` line (exit code 1) before the run folder, its ``.hydra/`` or its
+    log exist. Multirun jobs are checked by the trainer's build, each with its own overrides.
+    """
+
+    def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
+        try:
+            check_train_config(config)
+        except ConfigError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            sys.exit(1)
 
 
 class RunFolderCheck(Callback):
@@ -72,10 +91,10 @@ def _report(run_dir: str, result: dict) -> None:
     write_final_metrics(run_dir, list(HydraConfig.get().overrides.task), result)
     before, after = result["initial"], result["final"]
     if before and after:
-        print("validation before -> after training:")
+        log.info("validation before -> after training:")
         for key in after:
-            print(f"  {key:>14}: {before[key]:10.4f} -> {after[key]:10.4f}")
-    print(f"checkpoint: {result['checkpoint']}")
+            log.info(f"  {key:>14}: {before[key]:10.4f} -> {after[key]:10.4f}")
+    log.info(f"checkpoint: {result['checkpoint']}")
 
 
 def main() -> None:

@@ -60,6 +60,16 @@ def as_effect(value: Any, name: str) -> Effect:
     raise TypeError(f"option {name} must be a mapping {{prob, strength}}, got {value!r}")
 
 
+def option_names(*configs: type) -> frozenset[str]:
+    """The field names of option dataclasses: the ``**options`` a pair dataset takes, as its ``keyword_options``.
+
+    A dataset class publishes them so the training config's keys can be checked
+    against it when the config is composed, before anything is built
+    (:mod:`siamtrack.engine.schema`).
+    """
+    return frozenset(f.name for cls in configs for f in fields(cls))
+
+
 def normalise_options(cls: type, config: Any | None, overrides: Mapping[str, Any], what: str) -> Any:
     """Build dataclass ``cls`` from ``config`` (an instance or ``None``) plus keyword ``overrides``.
 

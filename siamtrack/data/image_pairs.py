@@ -18,13 +18,16 @@ photos (their sorted names and contents), in any DataLoader worker.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from typing import Any
 
-from siamtrack.data.augment import Effect, normalise_options
+from siamtrack.data.augment import Effect, normalise_options, option_names
 from siamtrack.data.photo_appearance import PhotoSource
 from siamtrack.data.photos import PhotoLibrary, split_of
 from siamtrack.data.synthetic import PairConfig, SyntheticPairs, render_pair
+
+log = logging.getLogger(__name__)
 
 _STREAM = 0x1A6E5  # photo-pair streams, apart from the synthetic ones with the same seed
 
@@ -68,7 +71,7 @@ class ImagePairs(SyntheticPairs):
             photos, :data:`~siamtrack.data.photos.PHOTO_SPLITS`).
         seed: Stream seed; item ``i`` is a pure function of ``(seed, i)`` and the photos.
         length: Items per epoch.
-        verbose: Print the start-up summary (photos used, files skipped).
+        verbose: Log the start-up summary (photos used, files skipped).
         config: Options; keyword overrides (any :class:`ImagePairConfig`
             field) are applied on top.
 
@@ -81,6 +84,9 @@ class ImagePairs(SyntheticPairs):
         FileNotFoundError: if the folder is missing.
         TypeError: on an unknown option, naming it.
     """
+
+    #: What ``**overrides`` takes (a subclass's options are its own, not SyntheticPairs').
+    keyword_options = option_names(ImagePairConfig)
 
     def __init__(self, root: str | None = None, seed: int = 0, length: int = 100_000, verbose: bool = True,
                  config: ImagePairConfig | None = None, **overrides: Any):
@@ -98,7 +104,7 @@ class ImagePairs(SyntheticPairs):
                                   background_zoom=cfg.background_zoom, bank_seed=cfg.bank_seed,
                                   simple_style_prob=cfg.simple_style_prob, label="images")
         if verbose:
-            print(f"images: {self.library.summary}", flush=True)
+            log.info(f"images: {self.library.summary}")
 
     def render(self, index: int, cfg: PairConfig) -> dict:
         return render_pair(self.seed, index, cfg, self.source, _STREAM)

@@ -13,8 +13,9 @@ datasets with given weights (``data=mix``). All are pure functions of
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Mapping
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 import cv2
@@ -22,11 +23,14 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from siamtrack.data.augment import Effect, check_search_scale_from, crop_pair, log_uniform, normalise_options
+from siamtrack.data.augment import (Effect, check_search_scale_from, crop_pair, log_uniform, normalise_options,
+                                   option_names)
 from siamtrack.data.readers import AnnotatedImages, LoadReport
 from siamtrack.data.registry import READERS, reader_of
 from siamtrack.data.sequence import Sequence
 from siamtrack.data.synthetic import PairConfig, pair_to_item
+
+log = logging.getLogger(__name__)
 
 _STREAM = 0x7EA1  # real-data item streams, apart from the synthetic ones with the same seed
 _STILL_STREAM = 0x57111
@@ -103,7 +107,9 @@ STILL_DEFAULTS = RealPairConfig(min_size=16.0, shift=64.0, stretch=0.18, aspect_
 
 
 #: Options of the synthetic generator that real-data pairs do not have.
-SYNTHETIC_ONLY = frozenset(f.name for f in fields(PairConfig)) - frozenset(f.name for f in fields(RealPairConfig))
+SYNTHETIC_ONLY = option_names(PairConfig) - option_names(RealPairConfig)
+#: What the real-data pair sources' ``**options`` take: their own, and the synthetic-only ones (ignored with a note).
+REAL_OPTIONS = option_names(RealPairConfig, PairConfig)
 
 
 def split_options(options: dict[str, Any]) -> tuple[dict[str, Any], list[str]]:
@@ -204,7 +210,7 @@ class TrackingPairs(Dataset):
         length: Items per epoch.
         sequences: Already-read tracks instead of ``layout``/``root`` (tests, custom readers).
         name: Label for the start-up summary.
-        verbose: Print the start-up summary (what was read and skipped).
+        verbose: Log the start-up summary (what was read and skipped).
         **options: :class:`RealPairConfig` fields.
 
     Items are the synthetic generator's dicts: ``exemplar``, ``search``,
@@ -216,6 +222,8 @@ class TrackingPairs(Dataset):
         ValueError: if no track has two usable frames.
         TypeError: on an unknown option, naming it.
     """
+
+    keyword_options = REAL_OPTIONS
 
     def __init__(self, layout: str | None = None, root: str | None = None, split: str = "train", seed: int = 0,
                  length: int = 100_000, sequences: list[Sequence] | None = None, name: str | None = None,
@@ -257,7 +265,7 @@ class TrackingPairs(Dataset):
         if ignored:
             report.notes.append(f"synthetic-only option(s) {ignored} ignored")
         if verbose:
-            print(self.summary + "".join(f"\n  note: {n}" for n in report.notes), flush=True)
+            report.log(log, self.summary)
         if not self.tracks:
             raise ValueError(f"{self.name}: no track has two usable frames (see the counts above)")
 
@@ -316,7 +324,7 @@ class StillPairs(Dataset):
         length: Items per epoch.
         images: Already-read boxes instead of ``root``/``annotations`` (tests, custom readers).
         name: Label for the start-up summary.
-        verbose: Print the start-up summary (what was kept and skipped).
+        verbose: Log the start-up summary (what was kept and skipped).
         **options: :class:`RealPairConfig` fields, on top of :data:`STILL_DEFAULTS`
             (``frame_range`` and ``min_cover`` have no effect on still images).
 
@@ -329,6 +337,8 @@ class StillPairs(Dataset):
         ValueError: if ``root`` or ``annotations`` is unset, or no box is usable.
         TypeError: on an unknown option, naming it.
     """
+
+    keyword_options = REAL_OPTIONS
 
     def __init__(self, root: str | None = None, annotations: str | None = None, seed: int = 0,
                  length: int = 100_000, images: AnnotatedImages | None = None, name: str | None = None,
@@ -358,7 +368,7 @@ class StillPairs(Dataset):
         if ignored:
             report.notes.append(f"synthetic-only option(s) {ignored} ignored")
         if verbose:
-            print(self.summary + "".join(f"\n  note: {n}" for n in report.notes), flush=True)
+            report.log(log, self.summary)
         if not len(self.objects):
             raise ValueError(f"{self.name}: no usable box (see the counts above)")
 
@@ -397,11 +407,11 @@ class MixedPairs(Dataset):
         sources: Name → ``{weight, dataset}``; ``dataset`` is a ``Dataset`` or
             a Hydra node with ``_target_`` (instantiated here, only when its
             weight is positive and, if it has a ``root`` key, the root is set;
-            a source left out is named in a printed line).
+            a source left out is named in a logged line).
         seed: Item ``i`` draws its source from ``(seed, i)``, then an index
             into that source from the same stream.
         length: Items per epoch.
-        verbose: Print which sources are used and left out.
+        verbose: Log which sources are used and left out.
         **shared: Pair options (synthetic or real) merged into every source node
             not yet instantiated, e.g. an experiment's ``frame_size`` or ``search_size``.
 
@@ -410,16 +420,17 @@ class MixedPairs(Dataset):
         TypeError: on an unknown key or shared option, naming it.
     """
 
+    keyword_options = REAL_OPTIONS
+
     def __init__(self, sources: Mapping[str, Any], seed: int = 0, length: int = 100_000, verbose: bool = True,
                  **shared: Any):
         from hydra.utils import instantiate
         from omegaconf import DictConfig, OmegaConf
 
-        valid = {f.name for f in fields(PairConfig)} | {f.name for f in fields(RealPairConfig)}
-        unknown = set(shared) - valid
+        unknown = set(shared) - self.keyword_options
         if unknown:
             raise TypeError(f"unknown mix option(s) {sorted(unknown)}; valid: sources, seed, length, verbose and "
-                            f"the pair options {sorted(valid)}")
+                            f"the pair options {sorted(self.keyword_options)}")
         if isinstance(sources, DictConfig):
             sources = OmegaConf.to_container(sources, resolve=True)
 
@@ -435,12 +446,12 @@ class MixedPairs(Dataset):
                 raise ValueError(f"mix source {name!r}: negative weight {weight}")
             if weight == 0:
                 if verbose:
-                    print(f"mix: source {name!r} has weight 0, left out")
+                    log.info(f"mix: source {name!r} has weight 0, left out")
                 continue
             if isinstance(ds, Mapping) and "_target_" in ds:
                 if "root" in ds and not ds["root"]:
                     if verbose:
-                        print(f"mix: source {name!r} has no root set, left out")
+                        log.info(f"mix: source {name!r} has no root set, left out")
                     continue
                 ds = instantiate({**ds, **shared})
             self.names.append(name)
@@ -451,7 +462,7 @@ class MixedPairs(Dataset):
         self.weights = np.asarray(weights) / sum(weights)
         self.seed, self.length = int(seed), int(length)
         if verbose:
-            print("mix: " + ", ".join(f"{n} {w:.0%}" for n, w in zip(self.names, self.weights)), flush=True)
+            log.info("mix: " + ", ".join(f"{n} {w:.0%}" for n, w in zip(self.names, self.weights)))
 
     @property
     def wants_progress(self) -> bool:

@@ -38,7 +38,8 @@ from torch.utils.data import Dataset
 
 from siamtrack.data import render, scene
 from siamtrack.data.appearance import AppearanceSource, ProceduralSource
-from siamtrack.data.augment import Effect, check_search_scale_from, crop_pair, log_uniform, normalise_options
+from siamtrack.data.augment import (Effect, check_search_scale_from, crop_pair, log_uniform, normalise_options,
+                                   option_names)
 from siamtrack.data.render import paste, sprite_matrix
 
 _STREAM = 2  # the full generator's stream tag, distinct from the first generator's (seed, i)
@@ -364,6 +365,9 @@ class SyntheticPairs(Dataset):
     Raises:
         TypeError: on an unknown option, naming it.
     """
+
+    #: What ``**overrides`` takes (checked when the training config is composed).
+    keyword_options = option_names(PairConfig)
 
     def __init__(self, seed: int = 0, length: int = 100_000, config: PairConfig | None = None, **overrides):
         self.config = normalise_options(PairConfig, config, overrides, "synthetic data")

@@ -24,6 +24,7 @@ from torch.utils.data import Dataset
 
 from siamtrack import geometry
 from siamtrack.data import render
+from siamtrack.data.augment import option_names
 from siamtrack.data.synthetic import to_tensor
 
 
@@ -147,6 +148,9 @@ class SyntheticPairsV1(Dataset):
     ``search`` ``[3, S, S]`` float32, ``box`` ``[4]`` float32 (target in
     search-crop pixels, ``(x, y, w, h)``).
     """
+
+    #: What ``**overrides`` takes (checked when the training config is composed).
+    keyword_options = option_names(PairConfigV1)
 
     def __init__(self, seed: int = 0, length: int = 100_000, config: PairConfigV1 | None = None, **overrides):
         base = asdict(config or PairConfigV1())

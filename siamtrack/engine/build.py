@@ -14,6 +14,7 @@ from __future__ import annotations
 import functools
 import inspect
 import json
+import logging
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -29,14 +30,17 @@ from omegaconf import DictConfig, OmegaConf
 from siamtrack.configs import compose_config
 from siamtrack.engine.distributed import init_distributed
 from siamtrack.engine.hooks import EMA, Hook
+from siamtrack.engine.schema import check_config_keys
 from siamtrack.engine.settings import ConfigError, check_int, check_number, from_settings
 from siamtrack.engine.trainer import OptimizerFactory, ScheduleFactory, Trainer, TrainerConfig, resolve_device
 from siamtrack.models.backbones.base import Backbone
 from siamtrack.runtime.bundle import BundleMeta
 
-__all__ = ["MOVED_KEYS", "RunRecord", "build_trainer", "check_data_geometry", "check_moved_keys",
-           "check_response_size", "compose_train_config", "optimizer_factory", "schedule_factory",
-           "train_export_evaluate"]
+__all__ = ["MOVED_KEYS", "RunRecord", "TrainSettings", "build_trainer", "check_data_geometry", "check_moved_keys",
+           "check_response_size", "check_train_config", "compose_train_config", "optimizer_factory",
+           "schedule_factory", "train_export_evaluate"]
+
+log = logging.getLogger(__name__)
 
 #: Settings that moved (issue 25) → where they are now. Passing an old one fails naming the new one.
 MOVED_KEYS = {
@@ -70,9 +74,15 @@ def check_moved_keys(overrides: Sequence[str] = (), cfg: DictConfig | None = Non
 
 
 def compose_train_config(overrides: Sequence[str] = ()) -> DictConfig:
-    """``configs/train.yaml`` composed with ``overrides``, after :func:`check_moved_keys`."""
+    """``configs/train.yaml`` composed with ``overrides`` and checked (:func:`check_train_config`).
+
+    Raises:
+        ConfigError: for a moved, unknown or bad setting, naming it, before anything is built.
+    """
     check_moved_keys(overrides)
-    return compose_config("train", overrides)
+    cfg = compose_config("train", overrides)
+    check_train_config(cfg)
+    return cfg
 
 
 def check_data_geometry(data: Any) -> tuple[int, int]:
@@ -202,11 +212,55 @@ def build_hooks(cfg: DictConfig, trainer_cfg: TrainerConfig, trainer_hooks: Any)
     return hooks
 
 
+@dataclass(frozen=True)
+class TrainSettings:
+    """What :func:`check_train_config` read from a composed config, checked and ready to build with.
+
+    Attributes:
+        trainer: The loop's settings.
+        trainer_hooks: ``trainer.hooks`` (``_target_`` entries, instantiated by :func:`build_hooks`).
+        optimizer: ``optim`` as a factory.
+        schedule: ``schedule`` as a factory.
+        exemplar_size, search_size: The training crops.
+    """
+
+    trainer: TrainerConfig
+    trainer_hooks: list[Any]
+    optimizer: OptimizerFactory
+    schedule: ScheduleFactory
+    exemplar_size: int
+    search_size: int
+
+
+def check_train_config(cfg: DictConfig) -> TrainSettings:
+    """Every check of a composed training config that needs nothing built, in the order a user would fix them.
+
+    Moved keys, unknown keys (:func:`siamtrack.engine.schema.check_config_keys`),
+    ``seed``, the types and ranges of ``trainer.*``, ``optim.*`` (its keys
+    against the optimiser class), ``schedule.*`` and the data crop sizes.
+    ``siamtrack-train`` runs it before Hydra writes the run folder,
+    :func:`compose_train_config` right after composing, :func:`build_trainer`
+    first of all.
+
+    Raises:
+        ConfigError: naming the setting.
+    """
+    check_moved_keys(cfg=cfg)
+    check_config_keys(cfg)
+    check_int(cfg.get("seed"), "seed", 0)
+    settings = OmegaConf.to_container(cfg.trainer, resolve=True)
+    trainer_hooks = settings.pop("hooks", None) or []
+    trainer = from_settings(TrainerConfig, settings, "trainer")
+    optimizer = optimizer_factory(cfg.optim)
+    schedule = schedule_factory(cfg.schedule, trainer.max_steps)
+    exemplar, search = check_data_geometry(cfg.data)
+    return TrainSettings(trainer, trainer_hooks, optimizer, schedule, exemplar, search)
+
+
 def build_trainer(cfg: DictConfig, run_dir: str | Path) -> Trainer:
     """Assemble model, task, data, optimiser, schedule, hooks and trainer from a composed config.
 
-    Settings are checked first (moved keys, types and ranges of ``trainer.*``,
-    ``optim.*``, ``schedule.*`` and the data crop sizes, then the network's
+    Settings are checked first (:func:`check_train_config`, then the network's
     score size), so a bad value fails naming itself before any data is built.
     Under ``torchrun`` this joins the process group first; every rank builds
     the same initial weights from ``cfg.seed`` (DDP also broadcasts rank 0's).
@@ -214,22 +268,16 @@ def build_trainer(cfg: DictConfig, run_dir: str | Path) -> Trainer:
     Raises:
         ConfigError: naming the setting.
     """
-    check_moved_keys(cfg=cfg)
-    settings = OmegaConf.to_container(cfg.trainer, resolve=True)
-    trainer_hooks = settings.pop("hooks", None) or []
-    trainer_cfg = from_settings(TrainerConfig, settings, "trainer")
-    optimizer = optimizer_factory(cfg.optim)
-    schedule = schedule_factory(cfg.schedule, trainer_cfg.max_steps)
-    exemplar, search = check_data_geometry(cfg.data)
-    dist = init_distributed(resolve_device(trainer_cfg.device))
+    checked = check_train_config(cfg)
+    dist = init_distributed(resolve_device(checked.trainer.device))
     torch.manual_seed(cfg.seed)
     model = instantiate(cfg.model.net)  # the user's own composed config, not data read from a file
-    check_response_size(model, exemplar, search)
+    check_response_size(model, checked.exemplar_size, checked.search_size)
     task = instantiate(cfg.model.task)(model=model)
     train_set = instantiate(cfg.data.train)
     val_set = instantiate(cfg.data.val) if cfg.data.get("val") is not None else None
-    hooks = build_hooks(cfg, trainer_cfg, trainer_hooks)
-    return Trainer(task, train_set, val_set, trainer_cfg, optimizer, schedule, run_dir,
+    hooks = build_hooks(cfg, checked.trainer, checked.trainer_hooks)
+    return Trainer(task, train_set, val_set, checked.trainer, checked.optimizer, checked.schedule, run_dir,
                    config=OmegaConf.to_container(cfg, resolve=True), seed=cfg.seed, dist=dist, hooks=hooks)
 
 
@@ -293,12 +341,12 @@ def _reused(name: str, overrides: list[str], bundle: Path) -> RunRecord | None:
     elif legacy.is_file():
         done = {"overrides": json.loads(legacy.read_text())}
     else:
-        print(f"[{name}] reusing {bundle} (no recorded overrides: trusting the name)", flush=True)
+        log.info(f"[{name}] reusing {bundle} (no recorded overrides: trusting the name)")
         return RunRecord(name, overrides, bundle=bundle, meta=meta, reused=True)
     if done["overrides"] != overrides:
         raise ConfigError(f"[{name}] {bundle} was trained with {done['overrides']}, not with {overrides}; give "
                           "this set of options its own output folder, or train it again")
-    print(f"[{name}] reusing {bundle}", flush=True)
+    log.info(f"[{name}] reusing {bundle}")
     checkpoint = done.get("checkpoint")
     return RunRecord(name, overrides, checkpoint=Path(checkpoint) if checkpoint else None, bundle=bundle,
                      train_seconds=done.get("train_seconds", math.nan), steps=done.get("steps", 0),
@@ -360,8 +408,8 @@ def _train_and_export(name: str, overrides: list[str], out: Path, bundle: Path |
     record = RunRecord(name, overrides, checkpoint=Path(result["checkpoint"]),
                        train_seconds=time.perf_counter() - start, steps=result["step"], initial=result["initial"],
                        final=result["final"], config=trainer.config)
-    print(f"[{name}] trained {record.steps} steps in {record.train_seconds:.0f} s; val {record.initial} -> "
-          f"{record.final}", flush=True)
+    log.info(f"[{name}] trained {record.steps} steps in {record.train_seconds:.0f} s; val {record.initial} -> "
+             f"{record.final}")
     if bundle is None:
         return record
     from siamtrack.export.bundle_from_checkpoint import export_checkpoint
@@ -372,5 +420,5 @@ def _train_and_export(name: str, overrides: list[str], out: Path, bundle: Path |
     (bundle.parent / f"{name}.run.json").write_text(json.dumps(record.summary(), indent=2, default=str) + "\n")
     record.meta, report = export_checkpoint(record.checkpoint, bundle, search_size=export_search_size)
     record.parity_worst_rel = report.worst_rel
-    print(f"[{name}] exported {bundle} (parity worst rel {report.worst_rel:.1e})", flush=True)
+    log.info(f"[{name}] exported {bundle} (parity worst rel {report.worst_rel:.1e})")
     return record

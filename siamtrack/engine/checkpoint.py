@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import os
 import re
 import tempfile
@@ -11,6 +12,7 @@ from typing import Any, Sequence
 import torch
 
 CHECKPOINT_FORMAT = 1
+log = logging.getLogger(__name__)
 _STEP_FILE = re.compile(r"step_(\d+)\.pt$")
 
 
@@ -126,7 +128,7 @@ def find_latest(ckpt_dir: str | Path) -> Path | None:
         try:
             load_checkpoint(p)
         except CheckpointError as exc:
-            print(f"warning: skipping {exc}")
+            log.warning(f"skipping {exc}")
             continue
         return p
     return None

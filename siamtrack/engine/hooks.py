@@ -29,6 +29,7 @@ named in config::
 from __future__ import annotations
 
 import contextlib
+import logging
 import signal
 import threading
 import time
@@ -37,6 +38,7 @@ from typing import TYPE_CHECKING, Any, Iterator, Sequence
 import torch
 from torch import nn
 from tqdm import tqdm
+from tqdm.contrib.logging import logging_redirect_tqdm
 
 from siamtrack.engine.distributed import max_parameter_divergence
 from siamtrack.engine.run_lock import acquire_run_lock, release_run_lock, remove_stale_temporaries
@@ -50,6 +52,8 @@ __all__ = ["Hook", "Interrupted", "RunFolder", "ResumeOrInit", "NonFinitePolicy"
            "HParams", "Validation", "ImageSummaries", "Checkpointer", "ReplicaCheck", "SignalHandler",
            "FreezeBackbone", "AdversarialStart", "default_hooks", "check_ema_decay", "flat_scalars",
            "NONFINITE_POLICIES"]
+
+log = logging.getLogger(__name__)
 
 # Priorities of the built-in hooks (lower runs first; after_train runs in reverse).
 RUN_FOLDER = 0
@@ -144,7 +148,7 @@ class RunFolder(Hook):
         folder = trainer.run_dir / "checkpoints"
         removed = remove_stale_temporaries(folder)
         if removed:
-            print(f"removed {removed} stale temporary file(s) of an interrupted checkpoint write from {folder}")
+            log.info(f"removed {removed} stale temporary file(s) of an interrupted checkpoint write from {folder}")
 
     def after_train(self) -> None:
         if self._took_lock:
@@ -286,7 +290,7 @@ class EMA(Hook):
     def load_state(self, payload: dict[str, Any]) -> None:
         self._restored = payload["modules"].get(self.entry)
         if self._restored is None:
-            print(f"note: the checkpoint has no {self.entry}; the weight average starts from its weights")
+            log.info(f"note: the checkpoint has no {self.entry}; the weight average starts from its weights")
 
     @contextlib.contextmanager
     def evaluation_weights(self) -> Iterator[None]:
@@ -305,6 +309,9 @@ class TrainLogger(Hook):
     """The tqdm bar (loss, lr, pairs/s) and TensorBoard scalars at step 1, every ``log_every`` steps and at
     the last step (so a run shorter than ``log_every`` still logs; ``log_every=0``: never).
 
+    While the bar is shown, console log messages are written through it (``tqdm.write``), so a
+    message line never breaks the bar; log files are unaffected.
+
     Scalars: ``train/<stat>`` of the task, ``train/grad_norm_<optimiser>``,
     ``train/lr``, ``train/pairs_per_s`` (global pairs, smoothed) and ``train/skipped_steps``.
     """
@@ -314,6 +321,7 @@ class TrainLogger(Hook):
     def __init__(self, log_every: int = 10, progress: bool = True):
         self.log_every, self.progress = log_every, progress
         self.bar: tqdm | None = None
+        self._redirect = contextlib.ExitStack()
         self._rate: float | None = None
         self._last = 0.0
 
@@ -322,6 +330,8 @@ class TrainLogger(Hook):
             t = self.trainer
             self.bar = tqdm(total=t.cfg.max_steps, initial=t.step, disable=not (self.progress and t.dist.is_main),
                             dynamic_ncols=True, desc=f"train {t.task.family}")
+            if not self.bar.disable:
+                self._redirect.enter_context(logging_redirect_tqdm())
             self._last = time.perf_counter()
 
     def after_step(self) -> None:
@@ -343,6 +353,7 @@ class TrainLogger(Hook):
             t.writer.add_scalar("train/skipped_steps", t.skipped_steps, t.step)
 
     def after_train(self) -> None:
+        self._redirect.close()
         if self.bar is not None:
             self.bar.close()
             self.bar = None
@@ -395,8 +406,7 @@ class Validation(Hook):
         if key is not None:
             self.trainer.metrics[key] = metrics
         if metrics and self.trainer.dist.is_main:
-            self.trainer.log(f"val @ step {self.trainer.step}: " + ", ".join(f"{k} {v:.4g}"
-                                                                              for k, v in metrics.items()))
+            log.info(f"val @ step {self.trainer.step}: " + ", ".join(f"{k} {v:.4g}" for k, v in metrics.items()))
             for k, v in metrics.items():
                 self.trainer.writer.add_scalar(f"val/{k}", v, self.trainer.step)
 
@@ -436,7 +446,7 @@ class ReplicaCheck(Hook):
         if t.completed and t.dist.distributed:
             divergence = max_parameter_divergence(t.modules)
             if t.dist.is_main:
-                t.log(f"DDP replicas agree: max |w - w_rank0| = {divergence:.3g} over {t.dist.world_size} ranks")
+                log.info(f"DDP replicas agree: max |w - w_rank0| = {divergence:.3g} over {t.dist.world_size} ranks")
 
 
 # ---------------------------------------------------------------- checkpoints
@@ -484,7 +494,8 @@ class SignalHandler(Hook):
             return
         t = self.trainer
         path = t.checkpoint if t.checkpoint_step == t.step else t.save()
-        t.log(f"{signal.Signals(self.received).name} at step {t.step}: saved {path}; resume with trainer.resume=auto")
+        log.info(f"{signal.Signals(self.received).name} at step {t.step}: saved {path}; resume with "
+                 "trainer.resume=auto")
         raise Interrupted(128 + self.received)
 
     def after_train(self) -> None:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import atexit
 import json
+import logging
 import os
 import socket
 import sys
@@ -36,6 +37,8 @@ except ImportError:  # pragma: no cover - not on Linux/macOS
 
 __all__ = ["LOCK_FILE", "RunLockError", "acquire_run_lock", "release_run_lock", "lock_holder",
            "check_run_folder_free", "remove_stale_temporaries"]
+
+log = logging.getLogger(__name__)
 
 #: Name of the lock file inside a run folder.
 LOCK_FILE = "run.lock"
@@ -159,8 +162,8 @@ def acquire_run_lock(run_dir: str | Path) -> bool:
             if fcntl is None and _pid_alive(previous.get("pid")):
                 handle.close()
                 raise _busy(run_dir, previous)
-            print(f"note: taking over the stale lock {path} of {_holder_text(previous)}, which is no longer "
-                  "running")
+            log.warning(f"taking over the stale lock {path} of {_holder_text(previous)}, which is no longer "
+                        "running")
         handle.seek(0)
         handle.truncate()
         handle.write(json.dumps(me) + "\n")

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import difflib
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import fields
 from typing import Any
 
-__all__ = ["ConfigError", "check_int", "check_number", "check_choice", "from_settings"]
+__all__ = ["ConfigError", "check_int", "check_number", "check_choice", "from_settings", "unknown_keys"]
 
 
 class ConfigError(ValueError):
@@ -49,11 +50,31 @@ def check_choice(value: Any, name: str, choices: Sequence[str]) -> str:
     return value
 
 
+def unknown_keys(paths: Sequence[str], valid: Iterable[str], what: str) -> ConfigError:
+    """The error for config keys that do not exist, naming them, the likely intended one and the valid ones.
+
+    Args:
+        paths: Full dotted keys, e.g. ``["model.net.backbone.widht"]``.
+        valid: The keys their node may have.
+        what: What each would have to be, with its article (``"a trainer setting"``).
+
+    Returns:
+        e.g. ``model.net.backbone.widht: not an argument of ...AlexNet (did you mean
+        model.net.backbone.width?); valid: width``.
+    """
+    valid = sorted(valid)
+    hint = ""
+    if len(paths) == 1:
+        parent, _, key = paths[0].rpartition(".")
+        close = difflib.get_close_matches(key, valid, n=1)
+        hint = f" (did you mean {parent + '.' if parent else ''}{close[0]}?)" if close else ""
+    return ConfigError(f"{', '.join(paths)}: not {what}{hint}; valid: {', '.join(valid)}")
+
+
 def from_settings(cls, values: Mapping[str, Any], group: str):
     """``cls(**values)`` for a settings dataclass, refusing keys it does not have (named as ``group.key``)."""
     known = {f.name for f in fields(cls)}
     unknown = sorted(set(values) - known)
     if unknown:
-        raise ConfigError(f"{', '.join(f'{group}.{k}' for k in unknown)}: not a {group} setting; "
-                          f"known: {sorted(known)}")
+        raise unknown_keys([f"{group}.{k}" for k in unknown], known, f"a {group} setting")
     return cls(**dict(values))

@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import json
+import logging
 import os
 import platform
 import subprocess
@@ -22,7 +23,6 @@ from typing import Any
 
 import torch
 from torch.utils.data import DataLoader, Dataset
-from tqdm import tqdm
 
 import siamtrack
 from siamtrack.data.synthetic import worker_init
@@ -34,6 +34,8 @@ from siamtrack.engine.sampler import StepBatchSampler
 from siamtrack.engine.schedules import Multiplier
 from siamtrack.engine.settings import ConfigError, check_choice, check_int, check_number
 from siamtrack.engine.tasks.base import NonFiniteLossError, Task
+
+log = logging.getLogger(__name__)
 
 PRECISIONS = ("fp32", "bf16", "fp16")
 
@@ -322,11 +324,6 @@ class Trainer:
             self._writer.close()
             self._writer = None
 
-    @staticmethod
-    def log(text: str) -> None:
-        """Print a line without breaking the progress bar."""
-        tqdm.write(text)
-
     def write_run_info(self) -> None:
         """``run_info.json``: seed, package versions and the resolved config of this run (rank 0)."""
         if not self.dist.is_main:
@@ -366,6 +363,7 @@ class Trainer:
         path = checkpoint_path(self.run_dir / "checkpoints", self.step)
         if self.dist.is_main:
             save_checkpoint(path, self.state())
+            log.info(f"saved checkpoint {path}")
         self.checkpoint, self.checkpoint_step = path, self.step
         return path
 
@@ -395,7 +393,7 @@ class Trainer:
             raise ValueError(f"trainer.init_from needs a task with a 'model' network; {self.task.family} has "
                              f"{sorted(self.modules)}")
         copied = init_from_checkpoint(self.modules["model"], self.cfg.init_from, self.cfg.init_prefixes)
-        print(f"initialised {len(copied)} tensors under {list(self.cfg.init_prefixes)} from {self.cfg.init_from}")
+        log.info(f"initialised {len(copied)} tensors under {list(self.cfg.init_prefixes)} from {self.cfg.init_from}")
 
     def maybe_resume(self) -> bool:
         """Apply ``trainer.resume``: nothing, ``auto`` or an explicit checkpoint; ``True`` if it resumed."""
@@ -404,10 +402,10 @@ class Trainer:
             return False
         path = find_latest(self.run_dir / "checkpoints") if resume == "auto" else Path(resume)
         if path is None:
-            print(f"resume=auto: no checkpoint in {self.run_dir / 'checkpoints'}, starting from step 0")
+            log.info(f"resume=auto: no checkpoint in {self.run_dir / 'checkpoints'}, starting from step 0")
             return False
         self.load(path)
-        print(f"resumed from {path} at step {self.step}")
+        log.info(f"resumed from {path} at step {self.step}")
         return True
 
     # ------------------------------------------------------------- validation

@@ -23,12 +23,15 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import logging
 import math
 from pathlib import Path
 from typing import Any, Sequence
 
 __all__ = ["METRICS", "LOWER_IS_BETTER", "metric_value", "summarize_sweep", "format_summary",
            "SweepSummaryCallback", "main"]
+
+log = logging.getLogger(__name__)
 
 #: Where each rankable metric lives in a tracker's results.json entry.
 METRICS: dict[str, tuple[str, ...]] = {
@@ -167,7 +170,7 @@ class SweepSummaryCallback(_HydraCallback):
     """Hydra callback: after a multirun, summarise its jobs (see the module docstring).
 
     Reads the metric from the composed config's ``sweep.metric`` (default
-    ``auc``). A failure to summarise is printed, never raised: the jobs'
+    ``auc``). A failure to summarise is logged as a warning, never raised: the jobs'
     own results are already on disk.
     """
 
@@ -177,7 +180,7 @@ class SweepSummaryCallback(_HydraCallback):
         try:
             summary = summarize_sweep(config.hydra.sweep.dir, metric=metric)
         except (OSError, ValueError) as err:
-            print(f"sweep summary: {err}")
+            log.warning(f"sweep summary: {err}")
             return
         print(format_summary(summary))
         print(f"wrote {Path(config.hydra.sweep.dir) / 'sweep_summary.json'} and sweep_summary.csv")

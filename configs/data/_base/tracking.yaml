@@ -1,6 +1,6 @@
 # The body of every real-dataset config (data=got10k|otb|vot|vid|lasot name it first in their defaults).
 # Pairs: two frames of one track at most frame_range apart, skipping absent, too small, too large and
-# extreme-aspect frames (counts printed at start-up); cropped and augmented like the synthetic pairs.
+# extreme-aspect frames (counts logged at start-up); cropped and augmented like the synthetic pairs.
 # A config built on it names its reader (train.layout: a name in siamtrack.data.registry.READERS) and
 # its validation (_base/val_split: the dataset's val split; _base/val_synthetic: held-out synthetic pairs).
 seed: 0

@@ -7,6 +7,7 @@ in a :class:`LoadReport`.
 
 from __future__ import annotations
 
+import logging
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +28,7 @@ class AnnotationError(ValueError):
 
 @dataclass
 class LoadReport:
-    """What a reader read, skipped or blanked out, printed by the pair sampler and ``siamtrack-eval`` at start-up.
+    """What a reader read, skipped or blanked out, logged by the pair sampler and ``siamtrack-eval`` at start-up.
 
     Still images (COCO) count each annotated box as a one-frame track:
     ``sequences`` is the number of boxes read, ``frames`` the number of images.
@@ -50,6 +51,12 @@ class LoadReport:
     hidden: int = 0
     crowd: int = 0
     notes: list[str] = field(default_factory=list)
+
+    def log(self, logger: logging.Logger, summary: str) -> None:
+        """``summary`` (what was read, used and skipped), then each note on its own line, at INFO level."""
+        logger.info(summary)
+        for note in self.notes:
+            logger.info(f"  note: {note}")
 
 
 def split_fields(text: str) -> list[str]:

@@ -1,0 +1,144 @@
+"""The training config's schema: which keys each node may hold, checked as soon as the config is composed.
+
+Hydra's struct mode refuses ``trainer.typo=1``, but not a key that a YAML file
+adds (an experiment's ``trainr:``) or that is given with ``+``
+(``+model.net.backbone.widht=0.5``): those failed late, as a ``TypeError``
+inside ``instantiate``, or never. :func:`check_config_keys` walks the composed
+config before anything is built:
+
+* the top level, ``trainer`` and ``model`` have fixed keys: :data:`TRAIN_KEYS`,
+  the fields of :class:`~siamtrack.engine.trainer.TrainerConfig` (plus
+  ``hooks``) and :data:`MODEL_KEYS`;
+* every ``_target_`` node under ``model``, ``data`` and ``trainer.hooks`` may
+  hold only the keyword arguments of the callable it names
+  (:func:`accepted_keys`), besides Hydra's ``_name_`` keys. ``optim`` and
+  ``schedule`` are checked against their callables by their factories in
+  :mod:`siamtrack.engine.build`.
+
+Looking a callable up runs no code that the config names and the run would not
+run anyway: a network part is found through the registry's exact names
+(:func:`siamtrack.models.registry.network_part`), any other target only inside
+the siamtrack package (its own modules, imported as ``instantiate`` would
+import them; the callable is inspected, never called). A target outside both,
+such as a user's own hook or dataset, is not looked up here: ``instantiate``
+reports a bad key when it builds it.
+"""
+
+from __future__ import annotations
+
+import inspect
+import re
+from collections.abc import Callable
+from dataclasses import fields
+from typing import Any
+
+from hydra.utils import get_object
+from omegaconf import DictConfig, OmegaConf
+
+from siamtrack.engine.settings import ConfigError, unknown_keys
+from siamtrack.engine.trainer import TrainerConfig
+from siamtrack.models.registry import NETWORK_PARTS, network_part
+
+__all__ = ["APP_KEYS", "MODEL_KEYS", "TRAINER_KEYS", "TRAIN_KEYS", "accepted_keys", "check_config_keys"]
+
+#: Top-level keys of ``configs/train.yaml``: its own and its groups'.
+TRAIN_KEYS = ("run_name", "seed", "model", "data", "optim", "schedule", "trainer")
+#: Top-level keys the apps add, accepted but never suggested: Hydra's own node (inside an app) and
+#: ``cli``, the options of a ``siamtrack-data`` / ``siamtrack-bench`` sub-command (``+cli.<key>``).
+APP_KEYS = ("hydra", "cli")
+#: Keys of ``model`` (``configs/model/*.yaml``): the network and task (built by
+#: :func:`~siamtrack.engine.build.build_trainer`), the family's hooks, and what the export reads.
+MODEL_KEYS = ("family", "net", "task", "hooks", "input", "tracker", "export_module")
+#: Keys of ``trainer``: the loop's settings and the hooks from config.
+TRAINER_KEYS = tuple(f.name for f in fields(TrainerConfig)) + ("hooks",)
+
+_HYDRA_KEY = re.compile(r"^_.+_$")  # _target_, _partial_, _recursive_, _convert_, _args_
+_ARGUMENT_KINDS = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+
+#: ``find(target, where)`` → the callable a ``_target_`` names, or ``None`` when it is not looked up.
+Finder = Callable[[str, str], Any]
+
+
+def accepted_keys(target: Callable) -> frozenset[str] | None:
+    """The keyword arguments ``target`` takes, or ``None`` when that cannot be told.
+
+    A callable with ``**kwargs`` lists what they take in a ``keyword_options``
+    attribute (the pair datasets do: their options are dataclass fields,
+    :func:`siamtrack.data.augment.option_names`); without one it takes anything.
+    """
+    try:
+        parameters = inspect.signature(target).parameters.values()
+    except (TypeError, ValueError):  # a builtin without a signature
+        return None
+    names = {p.name for p in parameters if p.kind in _ARGUMENT_KINDS}
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters):
+        extra = getattr(target, "keyword_options", None)
+        if extra is None:
+            return None
+        names |= set(extra)
+    return frozenset(names)
+
+
+def _network_part(target: str, where: str) -> Any:
+    return network_part(target) if target in NETWORK_PARTS else None
+
+
+def _own_callable(target: str, where: str) -> Any:
+    if target.split(".")[0] != "siamtrack":
+        return None
+    try:
+        return get_object(target)
+    except (ImportError, AttributeError, ValueError) as exc:
+        raise ConfigError(f"{where}={target!r} names nothing in siamtrack ({exc}); check the spelling") from exc
+
+
+def _check_fixed(node: Any, path: str, valid: tuple[str, ...], what: str, unlisted: tuple[str, ...] = ()) -> None:
+    """The keys of ``node`` (at key ``path``) against ``valid`` (suggested) and ``unlisted`` (accepted)."""
+    if isinstance(node, dict):
+        for key in node:
+            if key not in valid and key not in unlisted:
+                raise unknown_keys([f"{path}.{key}" if path else str(key)], valid, what)
+
+
+def _check_targets(node: Any, path: str, find: Finder) -> None:
+    """Every ``_target_`` node in ``node`` (at key ``path``) against the callable ``find`` gives for it."""
+    if isinstance(node, list):
+        for i, item in enumerate(node):
+            _check_targets(item, f"{path}[{i}]", find)
+        return
+    if not isinstance(node, dict):
+        return
+    target = node.get("_target_")
+    if isinstance(target, str) and "${" not in target:  # an interpolated target is known only once resolved
+        callable_ = find(target, f"{path}._target_")
+        valid = accepted_keys(callable_) if callable_ is not None else None
+        if valid is not None:
+            for key in node:
+                if not _HYDRA_KEY.match(key) and key not in valid:
+                    raise unknown_keys([f"{path}.{key}"], valid, f"an argument of {target}")
+    for key, value in node.items():
+        _check_targets(value, f"{path}.{key}", find)
+
+
+def check_config_keys(cfg: DictConfig) -> None:
+    """Refuse a key the composed training config cannot have, before anything is built.
+
+    Args:
+        cfg: ``configs/train.yaml`` as composed (inside an app with its ``hydra`` node, or without).
+
+    Raises:
+        ConfigError: naming the full key, the key probably meant and the valid ones, e.g.
+            ``trainr: not a key of the training config (did you mean trainer?); valid: data, model, ...``.
+    """
+    tree = OmegaConf.to_container(cfg, resolve=False)  # keys only: nothing needs resolving
+    _check_fixed(tree, "", TRAIN_KEYS, "a key of the training config", APP_KEYS)
+    trainer, model = tree.get("trainer"), tree.get("model")
+    _check_fixed(trainer, "trainer", TRAINER_KEYS, "a trainer setting")
+    _check_fixed(model, "model", MODEL_KEYS, "a model key")
+    if isinstance(model, dict):
+        _check_targets(model.get("net"), "model.net", _network_part)
+        _check_targets(model.get("task"), "model.task", _own_callable)
+        _check_targets(model.get("hooks"), "model.hooks", _own_callable)
+    _check_targets(tree.get("data"), "data", _own_callable)
+    if isinstance(trainer, dict):
+        _check_targets(trainer.get("hooks"), "trainer.hooks", _own_callable)
