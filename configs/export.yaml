@@ -1,12 +1,15 @@
 # siamtrack-export: checkpoint -> bundle folder for the torch-free runtime.
 #   siamtrack-export checkpoint=runs/demo/checkpoints/step_00000600.pt output=exported/demo
 #   siamtrack-export checkpoint=... output=exported/demo_int8 quantize=int8
+#   siamtrack-export bundle=exported/demo output=exported/demo_wi03 +tracker.window_influence=0.3  (no checkpoint:
+#       the graphs copied, the tracker settings replaced, source.retuned records them)
 # Hydra writes nothing: a failed export must leave the output folder (and a bundle already in it) as it was.
 defaults:
   - override hydra/job_logging: console   # messages on the console, no log file
   - override hydra/hydra_logging: none
   - _self_
 checkpoint: null     # a step_XXXXXXXX.pt written by siamtrack-train
+bundle: null         # or an exported bundle to copy with new tracker settings (tracker below)
 output: exported/siamfc
 search_size: 255     # search crop side at tracking time (training may use 239)
 opset: 17

@@ -79,6 +79,17 @@ def test_subcommand_help_shows_the_composed_config(monkeypatch, capsys):
     assert "siamtrack.models.siamrpn.SiamRPN" in out  # the override was composed
 
 
+def test_an_app_run_in_process_leaves_siamtrack_loggers_enabled(monkeypatch, capsys, caplog):
+    # Hydra's hydra_logging=disabled config disables every logger that exists when it runs: siamtrack-data
+    # used it, and the data sources' start-up summaries of any later run in the process went nowhere.
+    from siamtrack.data.pairs import log as pairs_log
+
+    code, _, _ = run_script("siamtrack-data", "preview", "--help", monkeypatch=monkeypatch, capsys=capsys)
+    assert code == 0 and not pairs_log.disabled
+    pairs_log.info("still heard")
+    assert "still heard" in caplog.text
+
+
 def test_relative_config_dir_is_taken_from_the_current_directory(tmp_path, subprocess_env):
     shutil.copytree(ROOT / "configs", tmp_path / "mine")
     track = tmp_path / "mine" / "track.yaml"

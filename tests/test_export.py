@@ -96,3 +96,63 @@ def test_graphs_carry_the_input_convention_in_metadata_props(exported):
         assert json.loads(props["siamtrack.input"])["colour_order"] == "BGR"
         assert json.loads(props["siamtrack.geometry"]) == meta.geometry.to_dict()
         assert props["siamtrack.format_version"] == str(meta.format_version) and props["siamtrack.head"] == "score_map"
+
+
+def test_retune_bakes_tracker_settings_into_a_copy_that_tracks_as_the_override_does(exported, tmp_path):
+    from siamtrack.eval.bundles import BundleTrackerFactory
+    from siamtrack.export.retune import retune_bundle
+
+    _, meta, _, out = exported
+    overrides = {"window_influence": 0.3, "scale_step": 1.06}
+    tuned = retune_bundle(out, tmp_path / "tuned", overrides)
+    assert tuned.tracker == {**meta.tracker, **overrides}
+    assert tuned.source["retuned"] == {"tracker_before": dict(meta.tracker), "overrides": overrides}
+    for entry in meta.files.values():  # the graphs are the same bytes
+        assert (tmp_path / "tuned" / entry.path).read_bytes() == (out / entry.path).read_bytes()
+    clip = render_sequence(seed=5, index=0, length=12)
+    frames = [clip.frame(i) for i in range(len(clip))]
+    boxes = run_tracker(load_tracker(tmp_path / "tuned"), frames, clip.boxes[0]).boxes
+    expected = run_tracker(BundleTrackerFactory(out, overrides)(), frames, clip.boxes[0]).boxes
+    default = run_tracker(load_tracker(out), frames, clip.boxes[0]).boxes
+    np.testing.assert_array_equal(boxes, expected)
+    assert not np.array_equal(boxes, default)  # the settings matter on this clip
+    # Retuned again, in place: "before" stays the exported settings, the overrides accumulate.
+    again = retune_bundle(tmp_path / "tuned", tmp_path / "tuned", {"scale_lr": 0.4})
+    assert again.tracker == {**meta.tracker, **overrides, "scale_lr": 0.4}
+    assert again.source["retuned"] == {"tracker_before": dict(meta.tracker), "overrides": {**overrides,
+                                                                                         "scale_lr": 0.4}}
+
+
+@pytest.mark.parametrize("overrides, error", [
+    ({}, r"needs tracker overrides"),
+    ({"window_influenc": 0.3}, r"tracker option\(s\) \['window_influenc'\] are not in this bundle's tracker block"),
+    ({"window_influence": 1.5}, r"tracker\.window_influence=1\.5 must be a number in \[0, 1\]"),
+])
+def test_retune_refuses_bad_settings_and_leaves_the_output_as_it_was(exported, tmp_path, overrides, error):
+    import shutil
+
+    from siamtrack.export.retune import retune_bundle
+
+    _, _, _, out = exported
+    target = tmp_path / "existing"
+    shutil.copytree(out, target)
+    before = {p.name: p.read_bytes() for p in target.iterdir()}
+    with pytest.raises(ValueError, match=error):  # BundleError is a ValueError too
+        retune_bundle(out, target, overrides)
+    assert {p.name: p.read_bytes() for p in target.iterdir()} == before
+    assert [p.name for p in tmp_path.iterdir()] == ["existing"]  # no staging folder left behind
+
+
+def test_export_cli_retunes_a_bundle_and_refuses_checkpoint_and_bundle_together(exported, tmp_path):
+    from siamtrack.cli.export import _export
+    from siamtrack.configs import compose_config
+
+    _, meta, _, out = exported
+    _export(compose_config("export", [f"bundle={out}", f"output={tmp_path / 'cli'}", "+tracker.scale_lr=0.3"]))
+    assert load_bundle_meta(tmp_path / "cli").tracker == {**meta.tracker, "scale_lr": 0.3}
+    with pytest.raises(SystemExit, match="give checkpoint= or bundle=, not both"):
+        _export(compose_config("export", [f"bundle={out}", "checkpoint=x.pt", f"output={tmp_path / 'b'}",
+                                          "+tracker.scale_lr=0.3"]))
+    with pytest.raises(SystemExit, match=r"error: .*'scale_lrr'.*\nnothing was written to"):
+        _export(compose_config("export", [f"bundle={out}", f"output={tmp_path / 'c'}", "+tracker.scale_lrr=0.3"]))
+    assert not (tmp_path / "b").exists() and not (tmp_path / "c").exists()

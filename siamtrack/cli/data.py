@@ -32,7 +32,7 @@ from siamtrack.cli._hydra import format_groups, require_train_extra, run_hydra
 
 #: Hydra settings for tools that only read configs: no run folder, no .hydra/, no log file (messages on the console).
 QUIET_HYDRA = ["hydra.run.dir=.", "hydra.output_subdir=null", "hydra/job_logging=console",
-               "hydra/hydra_logging=disabled"]
+               "hydra/hydra_logging=none"]
 
 
 def split_args(argv: list[str], own: dict[str, Any], group: str = "cli") -> list[str]:

@@ -1,4 +1,5 @@
-"""``siamtrack-export``: checkpoint → ONNX bundle (template + search graphs + bundle.json)."""
+"""``siamtrack-export``: checkpoint → ONNX bundle (template + search graphs + bundle.json); or bundle → a copy
+with new tracker settings (:mod:`siamtrack.export.retune`)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from siamtrack.engine.checkpoint import CheckpointError
 from siamtrack.export.bundle_from_checkpoint import export_checkpoint
 from siamtrack.export.parity import ParityError
 from siamtrack.export.quantize import QuantizationError, QuantizeConfig
+from siamtrack.export.retune import retune_bundle
 from siamtrack.models.registry import UnsafeConfigError
 from siamtrack.runtime.bundle import BundleError
 
@@ -24,10 +26,29 @@ REPORTED_ERRORS = (CheckpointError, UnsafeConfigError, BundleError, ParityError,
                    KeyError, FileNotFoundError)
 
 
+USAGE = ("usage: siamtrack-export checkpoint=<runs/.../step_XXXXXXXX.pt> output=exported/<name>\n"
+         "       siamtrack-export bundle=exported/<name> output=exported/<name> +tracker.<key>=<value> ...")
+
+
+def _retune(cfg: DictConfig, overrides: dict) -> None:
+    """``bundle=``: the bundle with new tracker settings (:func:`~siamtrack.export.retune.retune_bundle`)."""
+    if cfg.checkpoint:
+        raise SystemExit(f"error: give checkpoint= or bundle=, not both\n{USAGE}")
+    try:
+        meta = retune_bundle(cfg.bundle, cfg.output, overrides)
+    except (BundleError, ValueError) as exc:
+        sys.exit(f"error: {exc}\nnothing was written to {Path(cfg.output)}")
+    log.info(f"wrote bundle {Path(cfg.output).resolve()} (graphs of {cfg.bundle}, tracker "
+             f"{meta.source['retuned']['overrides']})")
+
+
 def _export(cfg: DictConfig) -> None:
-    if not cfg.checkpoint:
-        raise SystemExit("usage: siamtrack-export checkpoint=<runs/.../step_XXXXXXXX.pt> output=exported/<name>")
     overrides = OmegaConf.to_container(cfg.tracker, resolve=True) if cfg.tracker else {}
+    if cfg.get("bundle"):
+        _retune(cfg, overrides)
+        return
+    if not cfg.checkpoint:
+        raise SystemExit(USAGE)
     quant = OmegaConf.to_container(cfg.quantize_options, resolve=True) if cfg.quantize_options else {}
     try:
         meta, report = export_checkpoint(cfg.checkpoint, cfg.output, search_size=cfg.search_size,
