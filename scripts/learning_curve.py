@@ -73,6 +73,7 @@ def train_seed(seed: int, overrides: list[str], points: int, out: Path, reuse: b
 
 def evaluate_checkpoint(checkpoint: Path, bundle: Path, reuse: bool) -> dict:
     """Export ``checkpoint`` to ``bundle`` and return its step, minutes and per-benchmark per-clip AUC."""
+    from siamtrack.configs import compose_config
     from siamtrack.eval import evaluate_trackers
     from siamtrack.export.bundle_from_checkpoint import export_checkpoint
     from siamtrack.runtime import load_tracker
@@ -80,7 +81,9 @@ def evaluate_checkpoint(checkpoint: Path, bundle: Path, reuse: bool) -> dict:
     cached = bundle / "curve_point.json"
     if reuse and cached.is_file():
         return json.loads(cached.read_text())
-    meta, _ = export_checkpoint(checkpoint, bundle)  # bundle.json's source: the checkpoint's step and minutes
+    # As siamtrack-export (and so make demo) exports: its configured tracking search size (255), not the
+    # training crop (191), which tracks differently. bundle.json's source: the checkpoint's step and minutes.
+    meta, _ = export_checkpoint(checkpoint, bundle, search_size=int(compose_config("export").search_size))
     point = {"step": meta.source["step"], "minutes": meta.source["train_seconds"] / 60.0, "auc": {}}
     for name in BENCHMARKS:
         result = evaluate_trackers({"bundle": functools.partial(load_tracker, bundle)}, benchmark_sequences(name),

@@ -49,7 +49,9 @@ def test_curve_points_minutes_provenance_and_reuse(curve_module, monkeypatch, tm
     assert source["step"] == 4 and source["seed"] == 0 and source["family"] == "siamfc"
     assert source["train_seconds"] == pytest.approx(points[1]["minutes"] * 60, abs=0.1)
     assert source["config"]["trainer"]["max_steps"] == 4
-    assert source["data"]["search_size"] == 191
+    assert source["data"]["search_size"] == 191  # trained on 191 px crops, tracking at 255 as siamtrack-export
+    assert json.loads((tmp_path / "bundles" / "seed0_step_00000004" / "bundle.json").read_text()
+                      )["geometry"]["search_size"] == 255
     assert source["command"].endswith("trainer.num_workers=0 seed=0")
     assert source["commit"] == "unknown" or len(source["commit"].split("+")[0]) == 40
 
