@@ -6,6 +6,7 @@ from __future__ import annotations
 import logging
 import sys
 from pathlib import Path
+from typing import Callable, TypeVar
 
 from omegaconf import DictConfig, OmegaConf
 
@@ -19,6 +20,7 @@ from siamtrack.models.registry import UnsafeConfigError
 from siamtrack.runtime.bundle import BundleError
 
 log = logging.getLogger(__name__)
+T = TypeVar("T")
 
 #: Errors reported as one ``error: ...`` message (exit code 1) instead of a traceback; the
 #: output folder is unchanged whenever one of them is raised.
@@ -30,14 +32,20 @@ USAGE = ("usage: siamtrack-export checkpoint=<runs/.../step_XXXXXXXX.pt> output=
          "       siamtrack-export bundle=exported/<name> output=exported/<name> +tracker.<key>=<value> ...")
 
 
+def _or_exit(output: str, call: Callable[[], T]) -> T:
+    """``call()``; one of :data:`REPORTED_ERRORS` ends the app as an ``error:`` line (``output`` is unchanged)."""
+    try:
+        return call()
+    except REPORTED_ERRORS as exc:
+        text = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        sys.exit(f"error: {text}\nnothing was written to {Path(output)}")
+
+
 def _retune(cfg: DictConfig, overrides: dict) -> None:
     """``bundle=``: the bundle with new tracker settings (:func:`~siamtrack.export.retune.retune_bundle`)."""
     if cfg.checkpoint:
         raise SystemExit(f"error: give checkpoint= or bundle=, not both\n{USAGE}")
-    try:
-        meta = retune_bundle(cfg.bundle, cfg.output, overrides)
-    except (BundleError, ValueError) as exc:
-        sys.exit(f"error: {exc}\nnothing was written to {Path(cfg.output)}")
+    meta = _or_exit(cfg.output, lambda: retune_bundle(cfg.bundle, cfg.output, overrides))
     log.info(f"wrote bundle {Path(cfg.output).resolve()} (graphs of {cfg.bundle}, tracker "
              f"{meta.source['retuned']['overrides']})")
 
@@ -50,13 +58,9 @@ def _export(cfg: DictConfig) -> None:
     if not cfg.checkpoint:
         raise SystemExit(USAGE)
     quant = OmegaConf.to_container(cfg.quantize_options, resolve=True) if cfg.quantize_options else {}
-    try:
-        meta, report = export_checkpoint(cfg.checkpoint, cfg.output, search_size=cfg.search_size,
-                                         tracker_overrides=overrides, opset=cfg.opset, tolerance=cfg.tolerance,
-                                         quantize=cfg.quantize, quantize_config=QuantizeConfig(**quant))
-    except REPORTED_ERRORS as exc:
-        text = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
-        sys.exit(f"error: {text}\nnothing was written to {Path(cfg.output)}")
+    meta, report = _or_exit(cfg.output, lambda: export_checkpoint(
+        cfg.checkpoint, cfg.output, search_size=cfg.search_size, tracker_overrides=overrides, opset=cfg.opset,
+        tolerance=cfg.tolerance, quantize=cfg.quantize, quantize_config=QuantizeConfig(**quant)))
     log.info(report)
     if meta.precision == "int8":
         agree = meta.quantization["fp32_agreement"]

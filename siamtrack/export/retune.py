@@ -37,7 +37,7 @@ def retune_bundle(bundle: str | Path, output: str | Path, overrides: Mapping[str
             ``tracker`` block.
 
     Returns:
-        The written bundle's metadata, read back and verified.
+        The written bundle's metadata, read back and verified before it was published.
 
     Raises:
         ValueError: for no overrides or an unknown key (named, with the valid keys).
@@ -57,5 +57,5 @@ def retune_bundle(bundle: str | Path, output: str | Path, overrides: Mapping[str
         for entry in meta.files.values():
             shutil.copyfile(bundle / entry.path, stage / entry.path)
         tuned.write(stage)
-        load_bundle_meta(stage)  # the copies hash as bundle.json says, before anything is published
-    return load_bundle_meta(output)
+        written = load_bundle_meta(stage)  # the copies hash as bundle.json says, before anything is published
+    return written
