@@ -116,6 +116,47 @@ def test_a_hook_from_config_sees_the_configured_schedule(tmp_path):
     assert trainer.schedulers["model"].get_last_lr()[0] == pytest.approx(1e-4)
 
 
+class RecordThreads(Hook):
+    """A hook from config (trainer.hooks): torch's intra-op threads at each step."""
+
+    def __init__(self):
+        self.seen = []
+
+    def before_step(self):
+        self.seen.append(torch.get_num_threads())
+
+
+@pytest.mark.parametrize("setting, expected", [(1, 1), ("auto", 1)])
+def test_cpu_training_runs_at_the_configured_threads_and_restores_them(tmp_path, monkeypatch, setting, expected):
+    monkeypatch.setattr("siamtrack.engine.trainer.usable_cores", lambda: 1)  # auto: 1 core, no data workers
+    before = torch.get_num_threads()
+    torch.set_num_threads(3)
+    try:
+        trainer = build_trainer(compose_train("trainer.max_steps=2", "data.val=null", f"trainer.threads={setting}",
+                                              "trainer.num_workers=0",
+                                              "trainer.hooks=[{_target_:test_trainer.RecordThreads}]"), tmp_path)
+        (hook,) = [h for h in trainer.hooks if isinstance(h, RecordThreads)]
+        trainer.fit()
+        assert hook.seen == [expected, expected]
+        assert torch.get_num_threads() == 3  # a process-wide setting, undone after fit
+    finally:
+        torch.set_num_threads(before)
+
+
+def test_training_threads_leave_a_core_to_each_data_worker(monkeypatch):
+    from siamtrack.engine.trainer import training_threads
+
+    monkeypatch.setattr("siamtrack.engine.trainer.usable_cores", lambda: 16)
+    assert training_threads("auto", 4) == 12
+    assert training_threads("auto", 2, procs_per_node=2) == 6  # 8 cores per DDP process
+    assert training_threads("auto", 20) == 1
+    assert training_threads(5, 4) == 5
+    assert training_threads(None, 4) is None
+    for bad in (0, "abc", 1.5):
+        with pytest.raises(ConfigError, match=r"trainer\.threads=.* must be a positive integer"):
+            build_trainer(compose_train(f"trainer.threads={bad}"), "unused")
+
+
 class NaNAfter(torch.utils.data.Dataset):
     def __init__(self, base, bad_from):
         self.base, self.bad_from, self.calls = base, bad_from, 0

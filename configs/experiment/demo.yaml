@@ -1,5 +1,5 @@
 # @package _global_
-# The README's demo: a quarter-width SiamFC trained for about 5 minutes on 2 CPU cores, half its pairs
+# The README's demo: a quarter-width SiamFC trained for about 4.5 minutes on 2 CPU cores, half its pairs
 # procedural and half objects cut from the train split of scikit-image's photos (data=images).
 #
 # Chosen on validation suites only (synthetic benchmark v1 and v2 seed 3, 12 clips x 60 frames each; the
@@ -15,6 +15,9 @@
 # All three are inside each other's noise; the quarter width tracks at 32 fps on 2 cores instead of 13.5
 # (3 scales of a 255 search crop), which the shipped bundle needs (>= 25 fps) and which leaves the demo
 # time to evaluate on both benchmarks, and the mix is the better of the two at that width on every suite.
+# Steps, chosen with the width, crops and data fixed (2 seeds each; the suites above plus the same three at
+# seed 4, 96 clips in all; trainer.threads=auto): 800 -> 1600 steps +0.018 [+0.001, +0.038] AUC over the 96
+# clips (photos +0.010 [-0.016, +0.040]); 2000 steps +0.001 more. 1600 steps take ~4.4 min on a family 25 EPYC.
 # Training crops are 191 px (search region the exemplar plus 32 px margins of motion): ~0.34 s/step
 # instead of 0.6 at 255; export still builds the 255 px tracking graph (siamtrack-export search_size).
 #
@@ -35,7 +38,7 @@ model:
     backbone:
       width: 0.25
 trainer:
-  max_steps: 800
+  max_steps: 1600
   precision: fp32
   channels_last: true
   val_every: 400

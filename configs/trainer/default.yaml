@@ -3,6 +3,7 @@ batch_size: 8
 precision: fp32        # fp32 | bf16 | fp16 (CUDA only)
 channels_last: false
 num_workers: 1
+threads: auto          # torch threads on a CPU: auto = cores - num_workers (>= 1), a number, or null (torch: all cores)
 log_every: 10
 val_every: 500
 ckpt_every: 500

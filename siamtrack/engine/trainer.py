@@ -114,6 +114,10 @@ class TrainerConfig:
             weights (:class:`~siamtrack.engine.hooks.EMA`), e.g. 0.999;
             ``None`` or 0: off. When on, validation runs on the average and
             ``siamtrack-export`` exports it.
+        threads: torch's intra-op threads while :meth:`Trainer.fit` runs on a
+            CPU: ``auto`` (the cores this process may use minus the data
+            workers, at least 1: see :func:`training_threads`), a number, or
+            ``None`` (torch's default, every core). Ignored on CUDA.
 
     ``trainer.hooks`` (a list of ``_target_`` entries, each a
     :class:`~siamtrack.engine.hooks.Hook`) is read by the composition root,
@@ -138,6 +142,7 @@ class TrainerConfig:
     nonfinite: str = "stop"
     max_nonfinite: int = 5
     ema: float | None = None
+    threads: int | str | None = "auto"
 
     def __post_init__(self) -> None:
         """Type and range checks, so a bad value fails before anything is built, naming the setting.
@@ -172,6 +177,37 @@ class TrainerConfig:
         self.init_prefixes = tuple(prefixes)
         if self.ema is not None:
             check_ema_decay(self.ema, allow_off=True)
+        if self.threads is not None and self.threads != "auto":
+            check_int(self.threads, "trainer.threads", 1)
+
+
+def usable_cores() -> int:
+    """Cores this process may run on (its CPU affinity where the OS tells it, else ``os.cpu_count()``)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # macOS, Windows
+        return os.cpu_count() or 1
+
+
+def training_threads(setting: int | str | None, num_workers: int, procs_per_node: int = 1) -> int | None:
+    """torch intra-op threads for CPU training under ``trainer.threads`` (``None``: leave torch's default).
+
+    ``auto`` leaves one core to each data worker: torch's default of one thread
+    per core makes the step's threads and the workers, which render the pairs,
+    preempt each other. Measured on 2 AMD EPYC cores with the demo recipe
+    (``siamtrack-bench data experiment=demo e2e_steps=60``): 1 worker and 2
+    threads 36 pairs/s, 1 worker and 1 thread 47-51 pairs/s (README: Speed).
+
+    Args:
+        setting: ``trainer.threads``: ``auto``, a positive number or ``None``.
+        num_workers: ``trainer.num_workers`` of each training process.
+        procs_per_node: Training processes sharing this machine's cores (DDP).
+    """
+    if setting is None:
+        return None
+    if setting == "auto":
+        return max(1, usable_cores() // max(1, procs_per_node) - num_workers)
+    return int(setting)
 
 
 def resolve_device(name: str) -> torch.device:
@@ -473,6 +509,11 @@ class Trainer:
         for m in self.modules.values():
             m.train()
         with contextlib.ExitStack() as running:
+            threads = None if self.device.type == "cuda" else training_threads(
+                self.cfg.threads, self.cfg.num_workers, int(os.environ.get("LOCAL_WORLD_SIZE", self.dist.world_size)))
+            if threads is not None and threads != torch.get_num_threads():
+                running.callback(torch.set_num_threads, torch.get_num_threads())  # a process-wide setting: undo it
+                torch.set_num_threads(threads)
             for hook in self.hooks:  # set-up in order, undone in reverse, also after an error
                 hook.before_train()
                 running.callback(hook.after_train)
