@@ -65,6 +65,7 @@ sweep:
 threads: null          # onnxruntime threads for the bundles (null: runtime default)
 providers: null        # onnxruntime execution providers (null: runtime default)
 progress: true         # tqdm bars on stderr
+workers: 1             # trackers evaluated at once, a thread each: same boxes, but fps measured sharing the CPU
 
 output: ${hydra:runtime.output_dir}   # where results.json, the CSVs and the plots go
 

@@ -96,14 +96,16 @@ def evaluate_bundle(bundle: Path, label: str, out: Path, extra: dict | None = No
     summary, everything = [], {}
     for name in BENCHMARKS:
         print(f"\none-pass evaluation on the {name} benchmark {BENCHMARKS[name]}", flush=True)
-        results = evaluate_trackers({label: functools.partial(load_tracker, bundle), **baseline_factories()},
-                                    benchmark_sequences(name))
+        trackers = {label: functools.partial(load_tracker, bundle), **baseline_factories()}
+        # all at once, a thread each: MIL (one core) runs beside the bundle; same boxes, shared-CPU fps
+        results = evaluate_trackers(trackers, benchmark_sequences(name), workers=len(trackers))
         print_table(results)
         save_plots(results, out / name)
         save_json(results, out / name / "results.json",
                   extra={"benchmark": {"name": name, **BENCHMARKS[name]}, "bundle": str(bundle), **(extra or {})})
         summary += [f"{name} ({len(results[label].sequences)} clips):", *paired_lines(results, label)]
         everything[name] = results
+    print("\n(FPS above: the trackers ran at once, sharing the CPU; `make bench BUNDLE=...` times a bundle alone)")
     print("\nper-clip paired differences, bootstrap 95 % intervals:")
     print("\n".join(summary))
     return everything

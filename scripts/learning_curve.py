@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import functools
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -65,6 +66,7 @@ def train_seed(seed: int, overrides: list[str], points: int, out: Path, reuse: b
         print(f"seed {seed}: reusing {run_dir}")
     else:
         print(f"seed {seed}: training {steps} steps in {run_dir}", flush=True)
+        shutil.rmtree(run_dir, ignore_errors=True)  # no checkpoints of an earlier curve beside this run's
         trainer = build_trainer(cfg, str(run_dir))
         trainer.command = " ".join(["python scripts/learning_curve.py --", *overrides, f"seed={seed}"])
         trainer.fit()

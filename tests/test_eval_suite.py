@@ -78,6 +78,32 @@ def test_opencv_mil_is_reproducible_for_a_seed():
     assert not np.array_equal(first, other)  # the seed is what chooses the draw
 
 
+def test_trackers_run_in_parallel_give_the_boxes_they_give_one_at_a_time(toy_bundle):
+    """workers=3: the bundle, NCC and a seeded MIL each in a thread; same boxes, same order, errors surface."""
+    pytest.importorskip("skimage")
+    import functools
+
+    from siamtrack.data.sequences import photo_benchmark
+
+    seqs = photo_benchmark(split="eval", seed=0, num_sequences=2, length=20)
+    trackers = {"bundle": BundleTrackerFactory(toy_bundle, {}), "ncc": TemplateMatchingTracker,
+                "mil": functools.partial(OpenCVTracker, "mil")}
+    one = evaluate_trackers(trackers, seqs, progress=False, detection=None)
+    many = evaluate_trackers(trackers, seqs, progress=False, detection=None, workers=3)
+    assert list(many) == list(trackers)
+    for name in trackers:
+        for a, b in zip(one[name].runs, many[name].runs, strict=True):
+            np.testing.assert_array_equal(a.boxes, b.boxes)
+
+    def broken():
+        raise RuntimeError("tracker factory failed")
+
+    with pytest.raises(RuntimeError, match="tracker factory failed"):
+        evaluate_trackers({"ncc": TemplateMatchingTracker, "broken": broken}, seqs, progress=False, workers=2)
+    with pytest.raises(ValueError, match=r"workers=0 must be a positive integer"):
+        evaluate_trackers(trackers, seqs, workers=0)
+
+
 # ----------------------------------------------------------------------------- bundle overrides
 
 
@@ -206,7 +232,7 @@ def test_cli_bundles_baselines_vot_attributes(tmp_path, toy_bundle, subprocess_e
     out = tmp_path / "out"
     proc = run_cli([f"bundle=[{toy_bundle},{toy_bundle}]", "name=[toy_a,toy_b]", "tracker.window_influence=0.3",
                     "baselines=[ncc,static,opencv]", "benchmark=otb", f"root={root}", f"attributes={attrs}",
-                    "vot.eao_range=[2,10]", f"output={out}", f"hydra.run.dir={tmp_path / 'h'}"],
+                    "vot.eao_range=[2,10]", "workers=3", f"output={out}", f"hydra.run.dir={tmp_path / 'h'}"],
                    tmp_path, subprocess_env)
     assert proc.returncode == 0, proc.stderr[-3000:]
     # unknown names in the attributes file: a logged warning, on the console and in Hydra's eval.log
@@ -233,6 +259,8 @@ def test_cli_rejects_bad_overrides(tmp_path, toy_bundle, subprocess_env):
     proc = run_cli(["bundle=null", "tracker.window_influence=0.2", f"hydra.run.dir={tmp_path / 'h2'}"],
                    tmp_path, subprocess_env)
     assert proc.returncode != 0 and "no bundle" in proc.stderr
+    proc = run_cli([f"bundle={toy_bundle}", "workers=0", f"hydra.run.dir={tmp_path / 'h3'}"], tmp_path, subprocess_env)
+    assert proc.returncode != 0 and "workers=0 must be a positive integer" in proc.stderr
 
 
 def test_cli_multirun_sweep_summary(tmp_path, toy_bundle, subprocess_env):

@@ -201,6 +201,9 @@ def _task_overrides() -> list[str]:
 
 def _eval(cfg: DictConfig) -> None:
     trackers, info = build_trackers_with_info(cfg)  # before loading data: config errors should be cheap
+    workers = cfg.workers
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers={workers!r} must be a positive integer (trackers evaluated at once)")
     vot = vot_settings(cfg)
     det = cfg.detection
     detection = DetectionSettings(iou_threshold=float(det.iou_threshold),
@@ -209,7 +212,7 @@ def _eval(cfg: DictConfig) -> None:
     # The GOT-10k protocol re-scores the one-pass boxes: on by itself for benchmark=got10k, else on request.
     got10k = "got10k" in (*reader.protocols, *[str(p) for p in _as_list(cfg.protocols)])
     results = evaluate_trackers(trackers, sequences, progress=bool(cfg.progress), vot=vot, detection=detection,
-                                info=info, got10k=got10k)
+                                info=info, got10k=got10k, workers=workers)
     print_table(results)
     out = Path(cfg.output)
     plots = save_plots(results, out)

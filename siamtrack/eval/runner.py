@@ -15,6 +15,7 @@ supervised protocol is a second pass over the frames and runs only when
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Mapping, Protocol
 
@@ -121,7 +122,7 @@ def run_sequence(tracker: Tracker, seq: Sequence) -> RunResult:
 def run_benchmark(make_tracker: Callable[[], Tracker], sequences: Iterable[Sequence],
                   progress: bool = True, desc: str = "eval", vot: VotSettings | None = None,
                   detection: DetectionSettings | None = DetectionSettings(),
-                  got10k: bool = False) -> BenchmarkResult:
+                  got10k: bool = False, position: int | None = None) -> BenchmarkResult:
     """Run a fresh tracker on every sequence and score the results.
 
     Args:
@@ -133,6 +134,7 @@ def run_benchmark(make_tracker: Callable[[], Tracker], sequences: Iterable[Seque
         vot: Also run the VOT supervised protocol with these settings.
         detection: Thresholds of the detection view (``None``: skip it).
         got10k: Also score the one-pass boxes with the GOT-10k protocol.
+        position: Line of the progress bar when several run at once (tqdm's ``position``).
 
     Returns:
         The :class:`BenchmarkResult`.
@@ -142,7 +144,7 @@ def run_benchmark(make_tracker: Callable[[], Tracker], sequences: Iterable[Seque
         raise ValueError("run_benchmark: no sequences")
     metrics: list[SequenceMetrics] = []
     runs: list[RunResult] = []
-    bar = tqdm(sequences, desc=desc, unit="seq", disable=not progress)
+    bar = tqdm(sequences, desc=desc, unit="seq", disable=not progress, position=position)
     for seq in bar:
         run = run_sequence(make_tracker(), seq)
         runs.append(run)
@@ -170,7 +172,8 @@ def run_benchmark(make_tracker: Callable[[], Tracker], sequences: Iterable[Seque
 def evaluate_trackers(trackers: Mapping[str, Callable[[], Tracker]], sequences: Iterable[Sequence],
                       progress: bool = True, vot: VotSettings | None = None,
                       detection: DetectionSettings | None = DetectionSettings(),
-                      info: Mapping[str, dict] | None = None, got10k: bool = False) -> dict[str, BenchmarkResult]:
+                      info: Mapping[str, dict] | None = None, got10k: bool = False,
+                      workers: int = 1) -> dict[str, BenchmarkResult]:
     """Evaluate several named trackers on the same sequences.
 
     Args:
@@ -181,16 +184,33 @@ def evaluate_trackers(trackers: Mapping[str, Callable[[], Tracker]], sequences: 
         detection: Thresholds of the detection view (``None``: skip it).
         info: Optional name → description stored in each result's ``info``.
         got10k: Also score the one-pass boxes with the GOT-10k protocol.
+        workers: Trackers run at once, each in its own thread (onnxruntime and
+            OpenCV release the GIL while they compute, so a single-threaded
+            tracker such as OpenCV's MIL runs beside a bundle instead of after
+            it). The boxes are the same as with 1 (OpenCV's random generator is
+            per thread; C's ``rand()``, which MIL also draws from, is shared, so
+            run at most one MIL at a time); the fps of each tracker are then
+            measured while they share the CPU, so time with 1.
 
     Returns:
         Name → :class:`BenchmarkResult`, in the order of ``trackers``.
     """
     if not trackers:
         raise ValueError("evaluate_trackers: no trackers")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"evaluate_trackers: workers={workers!r} must be a positive integer")
     sequences = list(sequences)
-    results = {}
-    for name, make in trackers.items():
-        results[name] = run_benchmark(make, sequences, progress=progress, desc=name, vot=vot, detection=detection,
-                                      got10k=got10k)
-        results[name].info = dict((info or {}).get(name, {}))
-    return results
+    parallel = min(workers, len(trackers)) > 1
+
+    def evaluate(index: int, name: str, make: Callable[[], Tracker]) -> BenchmarkResult:
+        result = run_benchmark(make, sequences, progress=progress, desc=name, vot=vot, detection=detection,
+                               got10k=got10k, position=index if parallel else None)
+        result.info = dict((info or {}).get(name, {}))
+        return result
+
+    jobs = [(i, name, make) for i, (name, make) in enumerate(trackers.items())]
+    if not parallel:
+        return {name: evaluate(i, name, make) for i, name, make in jobs}
+    with ThreadPoolExecutor(max_workers=min(workers, len(trackers))) as pool:
+        futures = [pool.submit(evaluate, *job) for job in jobs]
+        return {name: future.result() for name, future in zip(trackers, futures)}
