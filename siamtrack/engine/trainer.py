@@ -196,7 +196,7 @@ def training_threads(setting: int | str | None, num_workers: int, procs_per_node
     per core makes the step's threads and the workers, which render the pairs,
     preempt each other. Measured on 2 AMD EPYC cores with the demo recipe
     (``siamtrack-bench data experiment=demo e2e_steps=60``): 1 worker and 2
-    threads 36 pairs/s, 1 worker and 1 thread 47-51 pairs/s (README: Speed).
+    threads 34-39 pairs/s, 1 worker and 1 thread 53-55 pairs/s (README: Train).
 
     Args:
         setting: ``trainer.threads``: ``auto``, a positive number or ``None``.
