@@ -9,7 +9,7 @@
 #                                        syn v1   syn v2   photos val
 #   width 0.5, search 255, procedural    0.595    0.564    0.471          (320 steps)
 #   width 0.25, search 191, procedural   0.587    0.505    0.465          (800 steps)
-#   width 0.25, search 191, mix (this)   0.594    0.549    0.483          (800 steps)
+#   width 0.25, search 191, mix (chosen) 0.594    0.549    0.483          (800 steps)
 #                                        -0.001 [-0.070, +0.079], -0.015 [-0.041, +0.010], +0.012 [-0.038, +0.067]
 #   NCC / MIL                            0.489 / 0.522   0.429 / 0.445   0.447 / 0.477
 # All three are inside each other's noise; the quarter width tracks at 32 fps on 2 cores instead of 13.5
