@@ -49,7 +49,7 @@ from siamtrack.data.sequence import Sequence
 from siamtrack.eval.baselines import BASELINES, TemplateMatchingTracker, available_opencv_trackers, make_baseline
 from siamtrack.eval.detection import DetectionSettings
 from siamtrack.eval.report import print_table, save_csv, save_json, save_plots
-from siamtrack.eval.runner import Tracker, evaluate_trackers
+from siamtrack.eval.runner import Tracker, check_workers, evaluate_trackers
 from siamtrack.eval.vot import VotSettings
 
 log = logging.getLogger(__name__)
@@ -201,9 +201,7 @@ def _task_overrides() -> list[str]:
 
 def _eval(cfg: DictConfig) -> None:
     trackers, info = build_trackers_with_info(cfg)  # before loading data: config errors should be cheap
-    workers = cfg.workers
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers={workers!r} must be a positive integer (trackers evaluated at once)")
+    workers = check_workers(cfg.workers)
     vot = vot_settings(cfg)
     det = cfg.detection
     detection = DetectionSettings(iou_threshold=float(det.iou_threshold),

@@ -169,6 +169,13 @@ def run_benchmark(make_tracker: Callable[[], Tracker], sequences: Iterable[Seque
                            got10k_sequences=got_seqs)
 
 
+def check_workers(workers: object) -> int:
+    """``workers`` of :func:`evaluate_trackers`, checked: a positive integer, else a ValueError naming it."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers={workers!r} must be a positive integer (trackers evaluated at once)")
+    return workers
+
+
 def evaluate_trackers(trackers: Mapping[str, Callable[[], Tracker]], sequences: Iterable[Sequence],
                       progress: bool = True, vot: VotSettings | None = None,
                       detection: DetectionSettings | None = DetectionSettings(),
@@ -197,8 +204,7 @@ def evaluate_trackers(trackers: Mapping[str, Callable[[], Tracker]], sequences: 
     """
     if not trackers:
         raise ValueError("evaluate_trackers: no trackers")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"evaluate_trackers: workers={workers!r} must be a positive integer")
+    check_workers(workers)
     sequences = list(sequences)
     parallel = min(workers, len(trackers)) > 1
 
