@@ -17,11 +17,13 @@ class DistInfo:
         rank: Global rank (0 logs and checkpoints).
         world_size: Number of processes sharing each global batch.
         local_rank: Rank on this node (selects the CUDA device).
+        local_world_size: Processes on this node (they share its CPU cores).
     """
 
     rank: int = 0
     world_size: int = 1
     local_rank: int = 0
+    local_world_size: int = 1
 
     @property
     def is_main(self) -> bool:
@@ -44,7 +46,8 @@ def init_distributed(device: torch.device) -> DistInfo:
         return DistInfo()
     if not dist.is_initialized():
         dist.init_process_group("nccl" if device.type == "cuda" else "gloo")
-    return DistInfo(dist.get_rank(), dist.get_world_size(), int(os.environ.get("LOCAL_RANK", "0")))
+    return DistInfo(dist.get_rank(), dist.get_world_size(), int(os.environ.get("LOCAL_RANK", "0")),
+                    int(os.environ.get("LOCAL_WORLD_SIZE", str(dist.get_world_size()))))
 
 
 def shutdown_distributed() -> None:

@@ -510,7 +510,7 @@ class Trainer:
             m.train()
         with contextlib.ExitStack() as running:
             threads = None if self.device.type == "cuda" else training_threads(
-                self.cfg.threads, self.cfg.num_workers, int(os.environ.get("LOCAL_WORLD_SIZE", self.dist.world_size)))
+                self.cfg.threads, self.cfg.num_workers, self.dist.local_world_size)
             if threads is not None and threads != torch.get_num_threads():
                 running.callback(torch.set_num_threads, torch.get_num_threads())  # a process-wide setting: undo it
                 torch.set_num_threads(threads)

@@ -206,7 +206,8 @@ def evaluate_trackers(trackers: Mapping[str, Callable[[], Tracker]], sequences: 
         raise ValueError("evaluate_trackers: no trackers")
     check_workers(workers)
     sequences = list(sequences)
-    parallel = min(workers, len(trackers)) > 1
+    threads = min(workers, len(trackers))
+    parallel = threads > 1
 
     def evaluate(index: int, name: str, make: Callable[[], Tracker]) -> BenchmarkResult:
         result = run_benchmark(make, sequences, progress=progress, desc=name, vot=vot, detection=detection,
@@ -217,6 +218,6 @@ def evaluate_trackers(trackers: Mapping[str, Callable[[], Tracker]], sequences: 
     jobs = [(i, name, make) for i, (name, make) in enumerate(trackers.items())]
     if not parallel:
         return {name: evaluate(i, name, make) for i, name, make in jobs}
-    with ThreadPoolExecutor(max_workers=min(workers, len(trackers))) as pool:
+    with ThreadPoolExecutor(max_workers=threads) as pool:
         futures = [pool.submit(evaluate, *job) for job in jobs]
         return {name: future.result() for name, future in zip(trackers, futures)}
