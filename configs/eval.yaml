@@ -24,6 +24,8 @@ tracker:
   scale_lr: null           # score-map
   penalty_k: null          # SiamRPN
   lr: null                 # SiamRPN
+  template_rate: null      # both: online template update rate (bundles exported before it existed lack
+                           # the key: add tracker_allow_new=true)
 tracker_allow_new: false
 
 benchmark: synthetic   # any sequence reader of siamtrack.data.registry.READERS: synthetic | photos | otb | vot

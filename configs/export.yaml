@@ -23,6 +23,8 @@ quantize_options:    # siamtrack.export.quantize.QuantizeConfig
   min_correlation: 0.98  # export fails if int8 responses correlate less with fp32 on held-out pairs
 tracker: {}          # overrides of the bundle tracker settings, e.g. +tracker.window_influence=0.3 (unknown names and
                      # values the runtime would refuse fail before anything is written)
+tracker_allow_new: false   # bundle=: accept tracker keys the bundle lacks but its tracker reads with a default
+                           # (e.g. +tracker.template_rate=0.03 on a bundle exported before that key existed)
 
 hydra:
   run:

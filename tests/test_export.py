@@ -17,6 +17,7 @@ from siamtrack.models.siamfc import SiamFC
 from siamtrack.runtime import load_bundle_meta, load_tracker, run_tracker, tracker_from_backend
 from siamtrack.runtime.bundle import sha256_file
 from conftest import compose_train
+from test_runtime_bundle import make_toy_bundle
 from omegaconf import OmegaConf
 
 
@@ -156,3 +157,22 @@ def test_export_cli_retunes_a_bundle_and_refuses_checkpoint_and_bundle_together(
     with pytest.raises(SystemExit, match=r"error: .*'scale_lrr'.*\nnothing was written to"):
         _export(compose_config("export", [f"bundle={out}", f"output={tmp_path / 'c'}", "+tracker.scale_lrr=0.3"]))
     assert not (tmp_path / "b").exists() and not (tmp_path / "c").exists()
+
+
+def test_retune_adds_an_optional_tracker_key_only_when_allowed(tmp_path):
+    from siamtrack.cli.export import _export
+    from siamtrack.configs import compose_config
+
+    old = make_toy_bundle(tmp_path / "old")  # exported before tracker.template_rate existed
+    assert "template_rate" not in load_bundle_meta(old).tracker
+    args = [f"bundle={old}", f"output={tmp_path / 'new'}", "+tracker.template_rate=0.03"]
+    with pytest.raises(SystemExit, match=r"\['template_rate'\] are not in this bundle's tracker block.*"
+                                         r"tracker_allow_new=true"):
+        _export(compose_config("export", args))
+    assert not (tmp_path / "new").exists()
+    with pytest.raises(SystemExit, match=r"tracker\.template_rate=2\.0 must be a number in \[0, 1\]"):
+        _export(compose_config("export", [*args[:2], "+tracker.template_rate=2.0", "tracker_allow_new=true"]))
+    _export(compose_config("export", [*args, "tracker_allow_new=true"]))
+    tuned = load_bundle_meta(tmp_path / "new")
+    assert tuned.tracker["template_rate"] == 0.03 and tuned.params.template_rate == 0.03
+    assert tuned.source["retuned"]["overrides"] == {"template_rate": 0.03}

@@ -13,6 +13,7 @@ from siamtrack.eval.baselines import TemplateMatchingTracker
 from siamtrack.geometry import box_center, iou_xywh
 from siamtrack.runtime import load_bundle_meta, tracker_from_backend
 from siamtrack.runtime.backends.onnxruntime import OrtBackend
+from siamtrack.runtime.bundle import BundleError
 from siamtrack.runtime.kalman import ConstantVelocityKalman
 from siamtrack.runtime.median_flow import MedianFlow, grid_points
 from siamtrack.runtime.multi import (Hysteresis, MultiTargetConfig, MultiTargetController, ScoreConfidence,
@@ -555,6 +556,53 @@ def test_score_map_tracker_update_template_blends() -> None:
         tracker.update_template(FRAME, BOX, rate=1.5)
 
 
+
+def test_score_map_tracker_template_rate_blends_every_located_frame() -> None:
+    bright = np.full((240, 320, 3), 150, np.uint8)
+    tracker = ScoreMapTracker(MeanKernelBackend(delta_response({1: (8, 8, 1.0)}, 3)), _meta(template_rate=0.25))
+    tracker.init(FRAME, BOX)  # kernel 50 (identity input transform)
+    tracker.update(bright)
+    np.testing.assert_allclose(tracker._template_outputs["kernel"], 50 * 0.75 + 150 * 0.25)
+    tracker.update(bright)
+    np.testing.assert_allclose(tracker._template_outputs["kernel"], (50 * 0.75 + 150 * 0.25) * 0.75 + 150 * 0.25)
+    # A flat map locates nothing: centre, size and template all stay.
+    flat = ScoreMapTracker(MeanKernelBackend(lambda n: np.zeros((n, 1, 17, 17), np.float32)),
+                           _meta(template_rate=0.25))
+    flat.init(FRAME, BOX)
+    flat.update(bright)
+    np.testing.assert_allclose(flat._template_outputs["kernel"], 50.0)
+    # The default (key absent, as published) never touches the template.
+    still = ScoreMapTracker(MeanKernelBackend(delta_response({1: (8, 8, 1.0)}, 3)), _meta())
+    assert still.params.template_rate == 0.0
+    still.init(FRAME, BOX)
+    still.update(bright)
+    np.testing.assert_allclose(still._template_outputs["kernel"], 50.0)
+
+
+def test_template_update_follows_the_new_box_not_the_old_one() -> None:
+    # The peak is 2 cells right of the crop centre, and the frame brightens to the right, so the kernel
+    # (the crop's mean) tells which crop was blended in: the one at the moved box.
+    ramp = np.repeat(np.tile((np.arange(320) * 0.75).astype(np.uint8), (240, 1))[:, :, None], 3, axis=2)
+    tracker = ScoreMapTracker(MeanKernelBackend(delta_response({1: (8, 10, 1.0)}, 3)),
+                              _meta(template_rate=1.0, window_influence=0.0, subpixel=True))
+    tracker.init(ramp, BOX)
+    at_init = tracker._template_outputs["kernel"].copy()
+    tracker.update(ramp)
+    new_box = tracker.box
+    assert new_box[0] > BOX[0] + 5  # moved right
+    reference = ScoreMapTracker(MeanKernelBackend(delta_response({1: (8, 8, 1.0)}, 3)), _meta())
+    reference.init(ramp, new_box)
+    np.testing.assert_allclose(tracker._template_outputs["kernel"], reference._template_outputs["kernel"])
+    assert float(tracker._template_outputs["kernel"].mean()) > float(at_init.mean()) + 3
+
+
+@pytest.mark.parametrize("value, message", [(1.5, r"tracker\.template_rate=1\.5 must be a number in \[0, 1\]"),
+                                            ("fast", r"tracker\.template_rate"), (-0.1, r"tracker\.template_rate")])
+def test_template_rate_is_checked_when_the_bundle_is_read(value, message: str) -> None:
+    with pytest.raises(BundleError, match=message):
+        ScoreMapTracker(MeanKernelBackend(delta_response({}, 3)), _meta(template_rate=value))
+
+
 def test_siamrpn_tracker_set_search_center_and_update_template() -> None:
     r, k = 17, 1
     offsets = (np.arange(r) - r // 2) * 8.0
@@ -581,6 +629,12 @@ def test_siamrpn_tracker_set_search_center_and_update_template() -> None:
     np.testing.assert_allclose(box, [195.0, 35.0, 30.0, 50.0])  # lr 0: size as set
     tracker.update_template(np.full((240, 320, 3), 90, np.uint8), box, rate=0.5)
     np.testing.assert_allclose(tracker._template_outputs["kernel"], 70.0)
+    # tracker.template_rate: the same blend at every update, at the box the update returns.
+    meta["tracker"]["template_rate"] = 0.5
+    updating = SiamRPNTracker(Backend(), meta)
+    updating.init(FRAME, (100.0, 80.0, 40.0, 40.0))
+    updating.update(np.full((240, 320, 3), 90, np.uint8))
+    np.testing.assert_allclose(updating._template_outputs["kernel"], 70.0)
 
 
 # -------------------------------------------------------------- validation

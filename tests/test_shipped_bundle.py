@@ -21,7 +21,7 @@ SHIPPED = ROOT / "exported" / "siamfc_photo"
 #: Both training seeds of the shipped recipe (the README reports their mean).
 BUNDLES = {"seed0": SHIPPED, "seed1": ROOT / "exported" / "siamfc_photo_s1"}
 #: The tracker settings chosen on the validation suites (README: Shipped bundle), baked in by siamtrack-export bundle=.
-TUNED = {"window_influence": 0.3, "scale_step": 1.06, "scale_penalty": 0.99}
+TUNED = {"window_influence": 0.3, "scale_step": 1.06, "scale_penalty": 0.99, "template_rate": 0.03}
 each_bundle = pytest.mark.parametrize("bundle", list(BUNDLES.values()), ids=list(BUNDLES))
 #: The shipped bundles' mean IoU on the clip below is 0.62 (seed 0) and 0.60 (seed 1), the same network untrained 0.06.
 MIN_MEAN_IOU = 0.5

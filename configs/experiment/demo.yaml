@@ -18,6 +18,10 @@
 # Steps, chosen with the width, crops and data fixed (2 seeds each; the suites above plus the same three at
 # seed 4, 96 clips in all; trainer.threads=auto): 800 -> 1600 steps +0.018 [+0.001, +0.038] AUC over the 96
 # clips (photos +0.010 [-0.016, +0.040]); 2000 steps +0.001 more. 1600 steps take ~4.4 min on a family 25 EPYC.
+# Tracker: online template update (tracker.template_rate, T <- (1 - r) T + r phi(z_t)), chosen last on the
+# same 96 validation clips with the 1600-step bundles of both seeds, nothing else changed; mean AUC:
+#   rate 0: 0.478   0.02: 0.493   0.03: 0.496   0.05 (chosen, highest): 0.502, +0.024 [+0.010, +0.038] over 0
+#   (photos 48 clips +0.032 [+0.013, +0.055], synthetic 48 +0.015 [-0.003, +0.033]).
 # Training crops are 191 px (search region the exemplar plus 32 px margins of motion): ~0.34 s/step
 # instead of 0.6 at 255; export still builds the 255 px tracking graph (siamtrack-export search_size).
 #
@@ -37,6 +41,8 @@ model:
   net:
     backbone:
       width: 0.25
+  tracker:
+    template_rate: 0.05
 trainer:
   max_steps: 1600
   precision: fp32

@@ -37,6 +37,7 @@ tracker:
   scale_penalty: 0.9745
   scale_lr: 0.59
   window_influence: 0.176
+  template_rate: 0.0       # online template update T <- (1 - r) T + r phi(z_t); 0: the first frame's, as published
   response_up: 8            # 33 x 8 = 264 cells of 0.5 crop px, the same resolution as SiamFC's 17 x 16
   min_scale: 0.2
   max_scale: 5.0

@@ -36,6 +36,7 @@ tracker:
   scale_penalty: 0.9745
   scale_lr: 0.59
   window_influence: 0.176
+  template_rate: 0.0       # online template update T <- (1 - r) T + r phi(z_t); 0: the first frame's, as published
   response_up: 16
   min_scale: 0.2
   max_scale: 5.0

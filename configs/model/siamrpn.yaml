@@ -61,3 +61,4 @@ tracker:
   min_size: 10.0          # smallest box side in image pixels
   top_k: 5                # candidates returned by SiamRPNTracker.track (0: none)
   nms_iou: 0.5            # IoU threshold of the candidates' NMS
+  template_rate: 0.0      # online template update T <- (1 - r) T + r phi(z_t); 0: the first frame's, as published

@@ -45,7 +45,8 @@ def _retune(cfg: DictConfig, overrides: dict) -> None:
     """``bundle=``: the bundle with new tracker settings (:func:`~siamtrack.export.retune.retune_bundle`)."""
     if cfg.checkpoint:
         raise SystemExit(f"error: give checkpoint= or bundle=, not both\n{USAGE}")
-    meta = _or_exit(cfg.output, lambda: retune_bundle(cfg.bundle, cfg.output, overrides))
+    meta = _or_exit(cfg.output, lambda: retune_bundle(cfg.bundle, cfg.output, overrides,
+                                                            bool(cfg.get("tracker_allow_new", False))))
     log.info(f"wrote bundle {Path(cfg.output).resolve()} (graphs of {cfg.bundle}, tracker "
              f"{meta.source['retuned']['overrides']})")
 

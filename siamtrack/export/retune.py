@@ -26,7 +26,8 @@ from siamtrack.runtime.bundle import BundleMeta, load_bundle_meta
 __all__ = ["retune_bundle"]
 
 
-def retune_bundle(bundle: str | Path, output: str | Path, overrides: Mapping[str, Any]) -> BundleMeta:
+def retune_bundle(bundle: str | Path, output: str | Path, overrides: Mapping[str, Any],
+                  allow_new_keys: bool = False) -> BundleMeta:
     """Write ``bundle`` to ``output`` with its ``tracker`` block updated by ``overrides``.
 
     Args:
@@ -34,7 +35,10 @@ def retune_bundle(bundle: str | Path, output: str | Path, overrides: Mapping[str
         output: Destination folder; may be ``bundle`` itself. It changes only
             once the new bundle verified (a failure leaves it as it was).
         overrides: Tracker key → value; every key must already be in the bundle's
-            ``tracker`` block.
+            ``tracker`` block unless ``allow_new_keys``.
+        allow_new_keys: Accept keys the block lacks, for optional keys the tracker
+            reads with a default (e.g. ``template_rate`` on an older bundle); the
+            runtime's parser still refuses a value it does not read correctly.
 
     Returns:
         The written bundle's metadata, read back and verified before it was published.
@@ -51,7 +55,7 @@ def retune_bundle(bundle: str | Path, output: str | Path, overrides: Mapping[str
     previous = (meta.source or {}).get("retuned", {})  # retuned before: keep the exported settings as "before"
     retuned = {"tracker_before": previous.get("tracker_before", dict(meta.tracker)),
                "overrides": {**previous.get("overrides", {}), **overrides}}
-    tuned = apply_tracker_overrides(meta, overrides, where=str(bundle))
+    tuned = apply_tracker_overrides(meta, overrides, allow_new_keys, where=str(bundle))
     tuned = tuned.replace(source={**(meta.source or {}), "retuned": retuned})
     with staged_bundle(output) as stage:
         for entry in meta.files.values():

@@ -10,21 +10,27 @@ frame's mean colour) and its template outputs, the online template update
 (:meth:`~SiameseTracker.update_template`), moving the search region
 (:meth:`~SiameseTracker.set_search_center`, the steering protocol of
 :mod:`siamtrack.runtime.steering`) and the frame checks of every ``update``.
+With ``tracker.template_rate > 0`` (optional, default 0: the template of the
+first frame, as published) every update that located the target also blends
+the appearance at its new box into the template,
+``T ← (1 − r) · T + r · φ(crop at the new box)`` (the linear template update
+of CFNet / DSiam-style trackers): a slow update follows targets that turn,
+deform or change illumination; too fast a one drifts onto the background.
 A subclass sets :attr:`~SiameseTracker.params_type` and implements
-``_start(box)`` (its size state at init), ``_set_search_size(size)`` and
+``_start(box)`` (its size state at init), ``_set_search_size(size)``, the ``box`` property and
 ``update``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
 
 from siamtrack.geometry import box_center, context_sizes, crop_square
 from siamtrack.runtime.backends import Backend
-from siamtrack.runtime.bundle import BundleMeta, geometry_values, require_mapping
+from siamtrack.runtime.bundle import BundleMeta, geometry_values, get_float, require_mapping
 from siamtrack.runtime.frames import check_same_size, validate_frame, validate_init
 from siamtrack.runtime.preprocess import InputTransform, mean_colour
 from siamtrack.runtime.steering import as_pair, blend_template_outputs, check_rate
@@ -34,21 +40,27 @@ __all__ = ["SiameseParams", "SiameseTracker"]
 
 @dataclass(frozen=True)
 class SiameseParams:
-    """The geometry every Siamese tracker reads (``meta["geometry"]``, see
-    :func:`~siamtrack.runtime.bundle.geometry_values`); head types add their own fields."""
+    """What every Siamese tracker reads: the geometry (``meta["geometry"]``, see
+    :func:`~siamtrack.runtime.bundle.geometry_values`) and the optional
+    ``tracker.template_rate`` in ``[0, 1]`` (default 0: no online template
+    update); head types add their own fields."""
 
     exemplar_size: int
     search_size: int
     total_stride: int
     response_size: int
     context: float
+    # Keyword-only so that head types can add required fields after it.
+    template_rate: float = field(default=0.0, kw_only=True)
 
-    @staticmethod
-    def _geometry(meta: Mapping[str, Any], where: str) -> dict[str, Any]:
-        """The geometry fields, strictly checked, once the ``tracker`` block is known to be a mapping
+    @classmethod
+    def _shared_fields(cls, meta: Mapping[str, Any], where: str) -> dict[str, Any]:
+        """The fields above, strictly checked, once the ``tracker`` block is known to be a mapping
         (where a head type's ``from_meta`` starts)."""
         require_mapping(meta, "tracker", where)
-        return geometry_values(meta, where)
+        return {**geometry_values(meta, where),
+                "template_rate": get_float(meta, "tracker.template_rate", where, low=0.0, high=1.0,
+                                           default=SiameseParams.template_rate)}
 
 
 class SiameseTracker:
@@ -145,7 +157,21 @@ class SiameseTracker:
             raise RuntimeError("call init(frame, box) before update_template")
         rate = check_rate(rate)
         frame, box = validate_init(frame, box)
+        self._blend_template(frame, box, rate)
+
+    def _blend_template(self, frame: np.ndarray, box: np.ndarray, rate: float) -> None:
+        """``T ← (1 − rate) · T + rate · φ(crop at box)`` for a validated frame and box."""
         self._template_outputs = blend_template_outputs(self._template_outputs, self._template(frame, box), rate)
+
+    def _follow_appearance(self, frame: np.ndarray) -> None:
+        """The online update of ``tracker.template_rate`` at the current box (nothing at rate 0).
+
+        Called by ``update`` once the target was located; the centre is inside
+        ``frame`` by then (:meth:`_clamp_center`), so the crop overlaps it.
+        """
+        rate = self.params.template_rate
+        if rate > 0.0:
+            self._blend_template(frame, self.box, rate)
 
     def set_search_center(self, center, size=None) -> None:
         """Make the next update search around ``center`` (and, optionally, at ``size``).

@@ -21,7 +21,11 @@ Per frame (:meth:`ScoreMapTracker.update`):
    centre of response cell ``j`` to upsampled index ``(j + 0.5) · up − 0.5``;
 5. damp the scale change: ``s ← s · ((1 − scale_lr) + scale_lr · f)``, clamp
    ``s`` to ``[min_scale, max_scale]`` (relative to the initial size) and the
-   centre to the frame.
+   centre to the frame;
+6. with ``tracker.template_rate = r > 0`` (optional, default 0 as
+   published), blend the template outputs of the crop at the new box into the
+   template: ``T ← (1 − r) · T + r · φ(z_t)``
+   (:class:`~siamtrack.runtime.siamese.SiameseTracker`).
 
 Departures, all deliberate: a map that is flat after step 2 (nothing to
 normalise, e.g. a blank frame) leaves centre and size unchanged; an optional
@@ -66,7 +70,8 @@ class ScoreMapParams(SiameseParams):
     """Geometry and hyper-parameters of score-map tracking, read from a bundle.
 
     Attributes mirror ``meta["geometry"]``, ``meta["head"]`` and ``meta["tracker"]``.
-    ``min_scale``/``max_scale`` default to 0.2/5 (relative to the initial box);
+    ``min_scale``/``max_scale`` default to 0.2/5 (relative to the initial box),
+    ``template_rate`` (:class:`~siamtrack.runtime.siamese.SiameseParams`) to 0;
     ``subpixel`` (default ``False``, i.e. as published) refines the integer
     peak of the upsampled map with a 3-point parabola per axis.
     """
@@ -95,7 +100,7 @@ class ScoreMapParams(SiameseParams):
         Raises:
             BundleError: naming the key, for a missing key, a wrong type or an out-of-range value.
         """
-        geometry = cls._geometry(meta, where)
+        geometry = cls._shared_fields(meta, where)
         params = cls(
             **geometry,
             response_output=get_str(meta, "head.response_output", where),
@@ -252,13 +257,16 @@ class ScoreMapTracker(SiameseTracker):
         response = self._response(self.backend.search(self._search, self._template_outputs))
         best, score = self._pick_scale(response)
         score_map = self._upsampled[best]
-        # A flat map (e.g. a blank frame) says nothing about position or size: keep both.
-        if self._blend(score_map):
+        # A flat map (e.g. a blank frame) says nothing about position, size or appearance: keep all three.
+        located = self._blend(score_map)
+        if located:
             peak = find_peak(score_map, p.subpixel)
             shift = peak_to_displacement(peak, self.upsampled_size, p.total_stride, p.response_up)
             self._center += shift * sides[best] / p.search_size
             self._update_scale(self.scale_factors[best])
         self._clamp_center(frame)
+        if located:
+            self._follow_appearance(frame)
         return self.box, score
 
     def _crop_search(self, frame: np.ndarray, sides: np.ndarray) -> None:

@@ -67,7 +67,8 @@ class RPNParams(SiameseParams):
     Attributes mirror ``meta["geometry"]``, ``meta["head"]``, ``meta["anchors"]``
     and ``meta["tracker"]``; ``anchors`` is ``anchors.boxes`` as a
     ``[k · R², 4]`` float64 array ``(cx, cy, w, h)``; ``min_size`` (10 px),
-    ``top_k`` (0) and ``nms_iou`` (0.5) are optional tracker keys.
+    ``top_k`` (0), ``nms_iou`` (0.5) and ``template_rate`` (0, see
+    :class:`~siamtrack.runtime.siamese.SiameseParams`) are optional tracker keys.
     """
 
     cls_output: str
@@ -94,7 +95,7 @@ class RPNParams(SiameseParams):
         Raises:
             BundleError: naming the key, for a missing key, a wrong type or an out-of-range value.
         """
-        geometry = cls._geometry(meta, where)
+        geometry = cls._shared_fields(meta, where)
         num_anchors = get_int(meta, "anchors.num_anchors", where, minimum=1)
         params = cls(
             **geometry,
@@ -317,6 +318,7 @@ class SiamRPNTracker(SiameseTracker):
         height, width = frame.shape[:2]
         limit = np.array([width, height], dtype=np.float64)
         self._size = np.clip(self._size, np.minimum(p.min_size, limit), limit)
+        self._follow_appearance(frame)
         return RPNResult(self.box, float(score[best]), candidates, cand_scores)
 
     def _outputs(self, outputs: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
