@@ -596,6 +596,24 @@ def test_template_update_follows_the_new_box_not_the_old_one() -> None:
     assert float(tracker._template_outputs["kernel"].mean()) > float(at_init.mean()) + 3
 
 
+def test_controller_switches_off_the_trackers_own_template_update() -> None:
+    # Probing a lost target must not blend the probed crops into its template: the controller's guarded
+    # refresh replaces the tracker's per-frame one.
+    made = []
+
+    def factory():  # a weak peak: the target is located (the map is not flat) but not confidently
+        made.append(ScoreMapTracker(MeanKernelBackend(delta_response({1: (8, 8, 0.1)}, 3)),
+                                    _meta(template_rate=0.5)))
+        return made[-1]
+
+    controller = MultiTargetController(factory, MultiTargetConfig())
+    controller.init(FRAME, [BOX])
+    assert made[0].template_rate == 0.0 and made[0].params.template_rate == 0.5
+    for _ in range(3):
+        controller.update(np.full((240, 320, 3), 150, np.uint8))
+    np.testing.assert_allclose(made[0]._template_outputs["kernel"], 50.0)
+
+
 @pytest.mark.parametrize("value, message", [(1.5, r"tracker\.template_rate=1\.5 must be a number in \[0, 1\]"),
                                             ("fast", r"tracker\.template_rate"), (-0.1, r"tracker\.template_rate")])
 def test_template_rate_is_checked_when_the_bundle_is_read(value, message: str) -> None:

@@ -401,6 +401,10 @@ class _Target:
     def __init__(self, index: int, tracker: Tracker, config: MultiTargetConfig) -> None:
         self.index = index
         self.tracker = tracker
+        # The controller refreshes templates itself, only while confident and not overlapped; a tracker's own
+        # per-frame update (tracker.template_rate) would also blend in the crops it is probed at while lost.
+        if hasattr(tracker, "template_rate"):
+            tracker.template_rate = 0.0
         self.kalman = ConstantVelocityKalman(config.process_noise, config.measurement_noise)
         self.hysteresis = Hysteresis(config.high, config.low)
         self.confidence_of = ScoreConfidence(config.confidence, config.reference_rate)
@@ -420,7 +424,9 @@ class MultiTargetController:
             ``update(frame) -> ([4] box, score)``; called once per target. The
             optional ``set_search_center(center, size=None)`` and
             ``update_template(frame, box, rate)`` are used when present
-            (:mod:`siamtrack.runtime.steering`).
+            (:mod:`siamtrack.runtime.steering`); a tracker's own online
+            template update (``template_rate``) is switched off, the
+            controller's guarded one replaces it.
         config: :class:`MultiTargetConfig` (defaults if ``None``).
         detector: Optional ``detector(frame) -> [M, 4+]`` candidate boxes
             ``(x, y, w, h, ...)``, called at most once per frame and only while

@@ -91,6 +91,9 @@ class SiameseTracker:
         else:
             params, spec = self.params_type.from_meta(meta), require_mapping(meta, "input")
         self.params = params
+        #: The online template update rate in use (``tracker.template_rate``); a controller that refreshes
+        #: templates itself (:class:`~siamtrack.runtime.multi.MultiTargetController`) sets it to 0.
+        self.template_rate: float = params.template_rate
         self.transform = InputTransform(spec)
         z = params.exemplar_size
         # Preallocated: the exemplar crop is written in place by cv2.warpAffine.
@@ -164,14 +167,13 @@ class SiameseTracker:
         self._template_outputs = blend_template_outputs(self._template_outputs, self._template(frame, box), rate)
 
     def _follow_appearance(self, frame: np.ndarray) -> None:
-        """The online update of ``tracker.template_rate`` at the current box (nothing at rate 0).
+        """The online update at :attr:`template_rate` at the current box (nothing at rate 0).
 
         Called by ``update`` once the target was located; the centre is inside
         ``frame`` by then (:meth:`_clamp_center`), so the crop overlaps it.
         """
-        rate = self.params.template_rate
-        if rate > 0.0:
-            self._blend_template(frame, self.box, rate)
+        if self.template_rate > 0.0:
+            self._blend_template(frame, self.box, self.template_rate)
 
     def set_search_center(self, center, size=None) -> None:
         """Make the next update search around ``center`` (and, optionally, at ``size``).
