@@ -152,8 +152,8 @@ def test_training_threads_leave_a_core_to_each_data_worker(monkeypatch):
     assert training_threads("auto", 20) == 1
     assert training_threads(5, 4) == 5
     assert training_threads(None, 4) is None
-    for bad in (0, "abc", 1.5):
-        with pytest.raises(ConfigError, match=r"trainer\.threads=.* must be a positive integer"):
+    for bad in (0, "abc", "Auto", 1.5):
+        with pytest.raises(ConfigError, match=r"trainer\.threads=.* must be a positive integer, auto .* or null"):
             build_trainer(compose_train(f"trainer.threads={bad}"), "unused")
 
 

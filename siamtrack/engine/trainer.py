@@ -178,7 +178,10 @@ class TrainerConfig:
         if self.ema is not None:
             check_ema_decay(self.ema, allow_off=True)
         if self.threads is not None and self.threads != "auto":
-            check_int(self.threads, "trainer.threads", 1)
+            try:
+                check_int(self.threads, "trainer.threads", 1)
+            except ConfigError as exc:  # name the other valid values, e.g. for a misspelt "Auto"
+                raise ConfigError(f"{exc}, auto (cores / processes - workers) or null (torch's default)") from None
 
 
 def usable_cores() -> int:

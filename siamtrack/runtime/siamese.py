@@ -53,8 +53,8 @@ class SiameseParams:
     # Keyword-only so that head types can add required fields after it.
     template_rate: float = field(default=0.0, kw_only=True)
 
-    @classmethod
-    def _shared_fields(cls, meta: Mapping[str, Any], where: str) -> dict[str, Any]:
+    @staticmethod
+    def _shared_fields(meta: Mapping[str, Any], where: str) -> dict[str, Any]:
         """The fields above, strictly checked, once the ``tracker`` block is known to be a mapping
         (where a head type's ``from_meta`` starts)."""
         require_mapping(meta, "tracker", where)

@@ -100,9 +100,9 @@ class ScoreMapParams(SiameseParams):
         Raises:
             BundleError: naming the key, for a missing key, a wrong type or an out-of-range value.
         """
-        geometry = cls._shared_fields(meta, where)
+        shared = cls._shared_fields(meta, where)
         params = cls(
-            **geometry,
+            **shared,
             response_output=get_str(meta, "head.response_output", where),
             scale_num=get_int(meta, "tracker.scale_num", where, minimum=1),
             scale_step=get_float(meta, "tracker.scale_step", where, low=0.0, low_open=True),

@@ -95,14 +95,14 @@ class RPNParams(SiameseParams):
         Raises:
             BundleError: naming the key, for a missing key, a wrong type or an out-of-range value.
         """
-        geometry = cls._shared_fields(meta, where)
+        shared = cls._shared_fields(meta, where)
         num_anchors = get_int(meta, "anchors.num_anchors", where, minimum=1)
         params = cls(
-            **geometry,
+            **shared,
             cls_output=get_str(meta, "head.cls_output", where),
             loc_output=get_str(meta, "head.loc_output", where),
             num_anchors=num_anchors,
-            anchors=_anchor_boxes(meta, num_anchors * geometry["response_size"] ** 2, where),
+            anchors=_anchor_boxes(meta, num_anchors * shared["response_size"] ** 2, where),
             penalty_k=get_float(meta, "tracker.penalty_k", where, low=0.0),
             window_influence=get_float(meta, "tracker.window_influence", where, low=0.0, high=1.0),
             lr=get_float(meta, "tracker.lr", where, low=0.0, high=1.0),
