@@ -40,12 +40,19 @@ def one_thread():
     torch.set_num_threads(before)
 
 
+def random_init(family: str) -> tuple[str, ...]:
+    """``pretrained=null`` for a family whose backbone starts from pretrained weights: ``experiment=tiny``'s
+    width 0.125 has none (loading them is tested in test_pretrained.py)."""
+    backbone = compose_train(f"model={family}").model.net.get("backbone", {})
+    return ("model.net.backbone.pretrained=null",) if backbone.get("pretrained") else ()
+
+
 @pytest.fixture(scope="module", params=FAMILIES)
 def trained(request, tmp_path_factory):
     """The family trained 4 steps (checkpoints at steps 2 and 4)."""
     family = request.param
     root = tmp_path_factory.mktemp(family)
-    overrides = (f"model={family}", *CHEAPER.get(family, ()), *STEPS)
+    overrides = (f"model={family}", *random_init(family), *CHEAPER.get(family, ()), *STEPS)
     trainer = build_trainer(compose_train(*overrides), root / "full")
     result = trainer.fit()
     return SimpleNamespace(family=family, root=root, overrides=overrides, trainer=trainer, result=result)
@@ -78,7 +85,12 @@ def test_every_parameter_gets_a_finite_nonzero_gradient_from_one_training_step(t
         module.train()
     trainer.task.train_step(trainer.val_batches[0], trainer.optimizers, trainer.autocast, backward, step=0)
     assert set(grads) == set(names), "every parameter belongs to an optimiser that steps"
+    frozen = {id(p) for module in trainer.modules.values() for p in module.parameters() if not p.requires_grad}
+    assert len(frozen) < len(names), "something trains"
     for key, grad in grads.items():
+        if key in frozen:  # frozen by the family's recipe (FreezeBackbone): no gradient may reach it
+            assert grad is None, names[key]
+            continue
         assert grad is not None, names[key]
         assert torch.isfinite(grad).all(), names[key]
         assert grad.abs().sum() > 0, names[key]

@@ -126,6 +126,18 @@ class Hook:
         """Context during which validation and image summaries run (e.g. with averaged weights)."""
         return contextlib.nullcontext()
 
+    def lr_factors(self, modules: dict[str, nn.Module]) -> dict[nn.Parameter, float]:
+        """Learning-rate factors this hook asks for, per parameter (default: none).
+
+        Asked once, before :meth:`register` and before the optimisers are built:
+        a parameter with factor ``f`` goes into a parameter group whose rate is
+        ``f`` times the optimiser's (and follows the schedule from there).
+
+        Args:
+            modules: The task's networks by name (:meth:`Task.modules <siamtrack.engine.tasks.Task.modules>`).
+        """
+        return {}
+
 
 # ------------------------------------------------------------------ run set-up
 class RunFolder(Hook):
@@ -513,49 +525,89 @@ def default_hooks(cfg: "TrainerConfig") -> list[Hook]:
 
 # -------------------------------------------------------- staged training
 class FreezeBackbone(Hook):
-    """Backbone layers frozen for the first ``steps`` steps, as pysot does before training its backbone.
+    """pysot's staged training of a pretrained backbone: frozen first, then chosen layers train, slower.
 
-    While frozen the layers get ``requires_grad = False`` and eval-mode
-    BatchNorm (fixed statistics); from step ``steps`` on they train. Their
-    parameters stay in the optimiser (the task's parameter groups are read
-    while nothing is frozen), and with no gradient SGD and AdamW leave them
-    and their momentum alone. The state is a function of the step, so a
-    resumed run freezes exactly as an uninterrupted one.
+    For the first ``steps`` steps the ``layers`` (default: the whole backbone)
+    get ``requires_grad = False`` and eval mode (fixed BN statistics); from
+    then on the ``train_layers`` among them train, with ``lr_factor`` times the
+    optimiser's learning rate, and the others stay frozen for the whole run
+    (pysot: ``BACKBONE.TRAIN_EPOCH``, ``TRAIN_LAYERS``, ``LAYERS_LR``). The
+    parameters stay in the optimiser (its groups are built while nothing is
+    frozen); with no gradient SGD and AdamW leave them and their momentum
+    alone. The state is a function of the step, so a resumed run freezes
+    exactly as an uninterrupted one.
+
+    Layer names are the backbone's submodule paths: ``conv1``, ``layer2``,
+    ``features.7``. BatchNorm in eval mode for the whole run, also while a
+    layer trains, is the backbone's own setting (``bn_eval``).
 
     Args:
-        steps: Steps with the layers frozen (0: none), e.g. with ``trainer.init_from`` a trained backbone.
-        layers: Attribute names on the backbone, e.g. ``[conv1, conv2, conv3]``; ``None``: the whole backbone.
+        steps: Steps with ``layers`` frozen (0: none frozen at the start).
+        layers: Backbone submodules frozen for the first ``steps`` steps; ``None``: the whole backbone.
+        train_layers: The submodules of ``layers`` that train after ``steps``
+            (``None``: all of them; ``[]``: none, the layers stay frozen).
+        lr_factor: Learning-rate factor of ``train_layers`` (pysot: 0.1).
         module: The checkpointed network whose ``backbone`` is frozen.
     """
 
-    def __init__(self, steps: int = 0, layers: Sequence[str] | None = None, module: str = "model"):
+    def __init__(self, steps: int = 0, layers: Sequence[str] | None = None, train_layers: Sequence[str] | None = None,
+                 lr_factor: float = 1.0, module: str = "model"):
         self.steps = check_int(steps, "freeze_backbone.steps", 0)
         self.layers = list(layers) if layers is not None else None
+        self.train_layers = list(train_layers) if train_layers is not None else None
+        self.lr_factor = check_number(lr_factor, "freeze_backbone.lr_factor", 0.0, low_open=True)
         self.module = module
-        self._frozen: list[nn.Module] = []
+        self._frozen: list[nn.Module] = []   # frozen until `steps`
+        self._kept: list[nn.Module] = []     # frozen for the whole run
+
+    def _parts(self, modules: dict[str, nn.Module]) -> tuple[list[nn.Module], list[nn.Module]]:
+        """``(modules frozen first, of those the ones that never train)``, checked against the backbone."""
+        backbone = getattr(modules.get(self.module), "backbone", None)
+        if not isinstance(backbone, nn.Module):
+            raise ConfigError(f"FreezeBackbone: the network {self.module!r} of this task has no .backbone to freeze")
+        names = [n for n, _ in backbone.named_modules() if n]
+        for key, given in (("layers", self.layers), ("train_layers", self.train_layers)):
+            missing = [n for n in given or [] if n not in names]
+            if missing:
+                raise ConfigError(f"FreezeBackbone {key}={given}: {missing} are not modules of "
+                                  f"{type(backbone).__name__} (it has {[n for n, _ in backbone.named_children()]} "
+                                  "and their dotted submodules, e.g. features.7)")
+        outside = [n for n in self.train_layers or [] if self.layers is not None and
+                   not any(n == f or n.startswith(f + ".") for f in self.layers)]
+        if outside:
+            raise ConfigError(f"FreezeBackbone train_layers {outside} are not inside layers={self.layers}: "
+                              "only frozen layers can be thawed")
+        frozen = [backbone.get_submodule(n) for n in self.layers] if self.layers is not None else [backbone]
+        if self.train_layers is None:
+            return frozen, []
+        thawed = {id(p) for n in self.train_layers for p in backbone.get_submodule(n).parameters()}
+        kept = [m for f in frozen for m in f.modules() if not list(m.children())
+                and not any(id(p) in thawed for p in m.parameters(recurse=False))]
+        return frozen, kept
+
+    def lr_factors(self, modules: dict[str, nn.Module]) -> dict[nn.Parameter, float]:
+        if self.lr_factor == 1.0:
+            return {}
+        frozen, kept = self._parts(modules)
+        never = {id(p) for m in kept for p in m.parameters()}
+        return {p: self.lr_factor for m in frozen for p in m.parameters() if id(p) not in never}
 
     def register(self, trainer: "Trainer") -> None:
         super().register(trainer)
-        net = trainer.modules.get(self.module)
-        backbone = getattr(net, "backbone", None)
-        if not isinstance(backbone, nn.Module):
-            raise ConfigError(f"FreezeBackbone: the network {self.module!r} of this task ({trainer.task.family}) "
-                              "has no .backbone to freeze")
-        missing = [n for n in self.layers or [] if not isinstance(getattr(backbone, n, None), nn.Module)]
-        if missing:
-            raise ConfigError(f"FreezeBackbone layers={self.layers}: {missing} are not modules of "
-                              f"{type(backbone).__name__} (it has {[n for n, _ in backbone.named_children()]})")
-        self._frozen = [getattr(backbone, n) for n in self.layers] if self.layers is not None else [backbone]
+        self._frozen, self._kept = self._parts(trainer.modules)
 
     def set_frozen(self, frozen: bool) -> None:
-        """Freeze (no gradient, BN statistics fixed) or thaw the configured layers."""
+        """Freeze (no gradient, eval mode) or thaw the configured layers; the never-trained ones stay frozen."""
         training = self.trainer.modules[self.module].training
         for module in self._frozen:
             module.requires_grad_(not frozen)
             module.train(not frozen and training)
+        for module in self._kept:
+            module.requires_grad_(False)
+            module.train(False)
 
     def before_step(self) -> None:
-        if self.steps:
+        if self.steps or self._kept:
             self.set_frozen(self.trainer.step < self.steps)
 
 

@@ -34,6 +34,7 @@ from siamtrack.engine.sampler import StepBatchSampler
 from siamtrack.engine.schedules import Multiplier
 from siamtrack.engine.settings import ConfigError, check_choice, check_int, check_number
 from siamtrack.engine.tasks.base import NonFiniteLossError, Task
+from siamtrack.models.backbones import pretrained_records
 
 log = logging.getLogger(__name__)
 
@@ -220,13 +221,34 @@ def resolve_device(name: str) -> torch.device:
     return torch.device(name)
 
 
-def weight_decay_groups(params: Sequence[torch.nn.Parameter]) -> list[dict[str, Any]]:
-    """Two parameter groups: conv/linear weights (``ndim > 1``) with the optimiser's weight decay, the rest without.
+def weight_decay_groups(params: Sequence[torch.nn.Parameter],
+                        lr_factors: dict[torch.nn.Parameter, float] | None = None) -> list[dict[str, Any]]:
+    """Parameter groups: conv/linear weights (``ndim > 1``) with the optimiser's weight decay, the rest without.
 
     Biases and BatchNorm parameters get no decay, the usual practice (SiamFC's paper decays all).
+    Parameters with a learning-rate factor (:meth:`Hook.lr_factors
+    <siamtrack.engine.hooks.Hook.lr_factors>`) get groups of their own whose
+    ``lr_factor`` entry :func:`apply_lr_factors` applies; empty groups are left out.
     """
-    return [{"params": [p for p in params if p.ndim > 1]},
-            {"params": [p for p in params if p.ndim <= 1], "weight_decay": 0.0}]
+    factors = lr_factors or {}
+    groups = []
+    for factor in sorted({1.0, *(factors.get(p, 1.0) for p in params)}, key=lambda f: (f != 1.0, f)):
+        mine = [p for p in params if factors.get(p, 1.0) == factor]
+        extra = {} if factor == 1.0 else {"lr_factor": factor}
+        decay = [p for p in mine if p.ndim > 1]
+        plain = [p for p in mine if p.ndim <= 1]
+        if factor == 1.0 or decay:
+            groups.append({"params": decay, **extra})
+        if factor == 1.0 or plain:
+            groups.append({"params": plain, "weight_decay": 0.0, **extra})
+    return groups
+
+
+def apply_lr_factors(optimizer: torch.optim.Optimizer) -> torch.optim.Optimizer:
+    """Scale the rate of every group with an ``lr_factor`` (before a schedule reads the base rates)."""
+    for group in optimizer.param_groups:
+        group["lr"] = group["lr"] * group.get("lr_factor", 1.0)
+    return optimizer
 
 
 class Trainer:
@@ -282,7 +304,10 @@ class Trainer:
 
             ids = [self.device.index] if self.device.type == "cuda" else None
             task.wrap_modules(lambda m: DDP(m, device_ids=ids))
-        self.optimizers = {name: optimizer(weight_decay_groups(params))
+        factors: dict[torch.nn.Parameter, float] = {}
+        for hook in hooks:
+            factors.update(hook.lr_factors(self.modules))
+        self.optimizers = {name: apply_lr_factors(optimizer(weight_decay_groups(params, factors)))
                            for name, params in task.param_groups().items()}
         multiplier = schedule(cfg.max_steps)
         self.schedulers = {n: torch.optim.lr_scheduler.LambdaLR(o, multiplier) for n, o in self.optimizers.items()}
@@ -387,6 +412,10 @@ class Trainer:
             "train_seconds": self.training_seconds(),
             "command": self.command,
             "versions": package_versions(),
+            # Where each pretrained backbone's weights came from (source, file, sha256): provenance, copied into
+            # bundles; the weights themselves are in "modules".
+            "pretrained": {f"{name}.{path}": record for name, m in self.modules.items()
+                           for path, record in pretrained_records(m).items()},
         }
         for hook in self.hooks:
             hook.save_state(payload)

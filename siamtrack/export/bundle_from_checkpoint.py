@@ -39,7 +39,8 @@ def spec_from_config(config: dict[str, Any], search_size: int | None = None,
 def training_provenance(checkpoint: str | Path, data: dict[str, Any]) -> dict[str, Any]:
     """What ``bundle.json``'s ``source`` records about the run a checkpoint comes from.
 
-    The checkpoint's path and hash, its step, the run's seed, family, training
+    The checkpoint's path and hash, its step, the run's seed, family, the
+    pretrained weights its backbone started from (source and sha256), training
     data config, the whole resolved config, the command line that started it
     (when ``siamtrack-train`` did), the source commit it trained with
     (``+dirty``: uncommitted changes) and its wall seconds in the step loop.
@@ -55,7 +56,7 @@ def training_provenance(checkpoint: str | Path, data: dict[str, Any]) -> dict[st
             "step": int(data["step"]), "seed": config.get("seed"), "family": config["model"]["family"],
             "commit": data.get("versions", {}).get("siamtrack_commit", "unknown"),
             "command": data.get("command"), "train_seconds": round(float(data.get("train_seconds", 0.0)), 1),
-            "data": config.get("data"), "config": config}
+            "pretrained": data.get("pretrained", {}), "data": config.get("data"), "config": config}
 
 
 def synthetic_pair(spec: ExportSpec, seed: int = 12345) -> tuple[np.ndarray, np.ndarray]:

@@ -78,7 +78,7 @@ def register_signature(*families: str):
     return wrap
 
 
-@register_signature("siamfc")
+@register_signature("siamfc", "siamfc_mobilenetv2")
 def score_map_signature(model: nn.Module, spec: "ExportSpec") -> GraphSignature:
     """SiamFC-style bundles: one kernel in, one ``[N, 1, R, R]`` response out."""
     return GraphSignature(["kernel"], ["response"], {"type": "score_map", "response_output": "response"})
@@ -88,12 +88,16 @@ def score_map_signature(model: nn.Module, spec: "ExportSpec") -> GraphSignature:
 register_signature("alto")(score_map_signature)
 
 
-@register_signature("siamrpn")
+@register_signature("siamrpn", "siamrpnpp_mobilenetv2", "siamrpnpp_r50")
 def rpn_signature(model: nn.Module, spec: "ExportSpec") -> GraphSignature:
-    """SiamRPN bundles: ``cls_kernel``/``loc_kernel`` in, ``cls [N, 2k, R, R]`` and ``loc [N, 4k, R, R]``
-    out, and the anchor set (order of :mod:`siamtrack.targets.anchors`) as the ``anchors`` block."""
+    """SiamRPN bundles: ``cls_kernel``/``loc_kernel`` in (``cls_kernel_<l>``/``loc_kernel_<l>`` per level of a
+    multi-level head), ``cls [N, 2k, R, R]`` and ``loc [N, 4k, R, R]`` out, and the anchor set (order of
+    :mod:`siamtrack.targets.anchors`) as the ``anchors`` block."""
     r = model.response_size(spec.exemplar_size, spec.search_size)
-    return GraphSignature(["cls_kernel", "loc_kernel"], ["cls", "loc"],
+    levels = len(getattr(model.head, "levels", [model.head]))
+    kernels = ["cls_kernel", "loc_kernel"] if levels == 1 else \
+        [f"{kind}_kernel_{level}" for level in range(levels) for kind in ("cls", "loc")]
+    return GraphSignature(kernels, ["cls", "loc"],
                           {"type": "rpn", "cls_output": "cls", "loc_output": "loc"},
                           extra={"anchors": model.anchors.to_meta(r)})
 

@@ -71,8 +71,43 @@ class XCorr(nn.Module):
         self.bias = nn.Parameter(torch.zeros(1)) if learn_bias else None
         self.fft_in_training = fft_in_training
 
+    def template(self, features: torch.Tensor) -> torch.Tensor:
+        """Exemplar features → the kernel: the features themselves."""
+        return features
+
     def forward(self, kernel: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
         """See :func:`xcorr`; returns ``[B, 1, R, R]`` logits."""
         correlate = xcorr_fft if self.fft_in_training and self.training else xcorr
         out = correlate(kernel, features) * self.out_scale
         return out + self.bias if self.bias is not None else out
+
+
+class DepthwiseXCorrHead(nn.Module):
+    """A score-map head with SiamRPN++'s depth-wise correlation: one ``[B, 1, R, R]`` logit map.
+
+    :class:`~siamtrack.models.rpn.DepthwiseXCorr` with one output channel:
+    3×3 conv + BN + ReLU on template and search features, channel-by-channel
+    correlation, then 1×1 conv + BN + ReLU and a 1×1 conv to one logit. The
+    3×3 convs are valid on both branches, so the response side is that of the
+    plain cross-correlation of the features.
+
+    Args:
+        in_channels: Channels of the features (the neck's output).
+        hidden: Channels of the correlated maps (default ``in_channels``).
+    """
+
+    def __init__(self, in_channels: int, hidden: int | None = None):
+        super().__init__()
+        from siamtrack.models.rpn import DepthwiseXCorr, init_output_layer
+
+        self.in_channels = in_channels
+        self.branch = DepthwiseXCorr(in_channels, hidden or in_channels, 1)
+        init_output_layer(self.branch.head[-1])  # start from a flat map: the loss decides where the peak goes
+
+    def template(self, features: torch.Tensor) -> torch.Tensor:
+        """``[B, C, h, h]`` exemplar features → ``[B, hidden, h − 2, h − 2]`` kernel."""
+        return self.branch.conv_kernel(features)
+
+    def forward(self, kernel: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
+        """Kernel (from :meth:`template`, batch 1 or B) and ``[B, C, H, H]`` features → ``[B, 1, R, R]``."""
+        return self.branch(kernel, features)

@@ -18,7 +18,10 @@ module attribute. So loaded trees are rebuilt here instead:
   ``_convert_``, ...) is refused, and so is any value that is not plain JSON-like
   data (``None``, bool, int, float, str, lists and string-keyed dicts);
 * the whole tree is checked before the first call, so a refused tree builds
-  nothing at all.
+  nothing at all;
+* a backbone's ``pretrained`` source is not loaded again (``pretrained`` is
+  passed as ``None``): the checkpoint's own weights replace the network's, and a
+  stored tree must not make siamtrack read a file it names.
 
 The user's own composed config (``siamtrack-train``) still goes through Hydra:
 that is the user's code choice, not data read from a file.
@@ -41,13 +44,21 @@ NETWORK_PARTS: dict[str, tuple[str, str]] = {
     "siamtrack.models.siamfc.SiamFC": ("siamtrack.models.siamfc", "SiamFC"),
     "siamtrack.models.backbones.alexnet.AlexNet": ("siamtrack.models.backbones.alexnet", "AlexNet"),
     "siamtrack.models.backbones.resnet22.CIResNet": ("siamtrack.models.backbones.resnet22", "CIResNet"),
+    "siamtrack.models.backbones.mobilenet.MobileNetV2": ("siamtrack.models.backbones.mobilenet", "MobileNetV2"),
+    "siamtrack.models.backbones.resnet.ResNet": ("siamtrack.models.backbones.resnet", "ResNet"),
+    "siamtrack.models.backbones.pysot_nets.PysotMobileNetV2": ("siamtrack.models.backbones.pysot_nets",
+                                                              "PysotMobileNetV2"),
+    "siamtrack.models.backbones.pysot_nets.PysotResNet50": ("siamtrack.models.backbones.pysot_nets", "PysotResNet50"),
+    "siamtrack.models.necks.AdjustNeck": ("siamtrack.models.necks", "AdjustNeck"),
     "siamtrack.models.heads.XCorr": ("siamtrack.models.heads", "XCorr"),
+    "siamtrack.models.heads.DepthwiseXCorrHead": ("siamtrack.models.heads", "DepthwiseXCorrHead"),
     "siamtrack.models.ensemble.SiamEnsemble": ("siamtrack.models.ensemble", "SiamEnsemble"),
     "siamtrack.models.ensemble.SiamEnsemble.twins": ("siamtrack.models.ensemble", "SiamEnsemble.twins"),
     "siamtrack.models.fusion.SiamFusion": ("siamtrack.models.fusion", "SiamFusion"),
     "siamtrack.models.siamrpn.SiamRPN": ("siamtrack.models.siamrpn", "SiamRPN"),
     "siamtrack.models.rpn.UpChannelRPN": ("siamtrack.models.rpn", "UpChannelRPN"),
     "siamtrack.models.rpn.DepthwiseRPN": ("siamtrack.models.rpn", "DepthwiseRPN"),
+    "siamtrack.models.rpn.MultiRPN": ("siamtrack.models.rpn", "MultiRPN"),
     "siamtrack.targets.anchors.AnchorGenerator": ("siamtrack.targets.anchors", "AnchorGenerator"),
 }
 
@@ -119,6 +130,8 @@ def _build(node: Any) -> Any:
     kwargs = {k: _build(v) for k, v in node.items() if k not in _ALLOWED_SPECIAL}
     if "_target_" not in node:
         return kwargs
+    if kwargs.get("pretrained") is not None:
+        kwargs["pretrained"] = None  # the checkpoint's weights follow; never read a file the tree names
     target = network_part(node["_target_"])
     if node.get("_partial_", False):
         return functools.partial(target, **kwargs)

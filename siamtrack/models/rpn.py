@@ -18,7 +18,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-__all__ = ["xcorr_up", "xcorr_depthwise", "init_output_layer", "UpChannelRPN", "DepthwiseXCorr", "DepthwiseRPN"]
+__all__ = ["xcorr_up", "xcorr_depthwise", "init_output_layer", "UpChannelRPN", "DepthwiseXCorr", "DepthwiseRPN",
+           "MultiRPN"]
 
 
 def _check_batch(kernel: torch.Tensor, features: torch.Tensor) -> None:
@@ -175,3 +176,48 @@ class DepthwiseRPN(nn.Module):
                loc_kernel: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``[B, C, H, H]`` search features + kernels → ``([B, 2k, R, R], [B, 4k, R, R])``."""
         return self.cls(cls_kernel, x), self.loc(loc_kernel, x)
+
+
+class MultiRPN(nn.Module):
+    """SiamRPN++'s multi-layer aggregation: one :class:`DepthwiseRPN` per feature level, outputs averaged.
+
+    pysot's ``MultiRPN``: level ``l`` gives ``(cls_l, loc_l)``; the outputs are
+    ``Σ_l w_l · cls_l`` and ``Σ_l v_l · loc_l`` with ``w = softmax(cls_weight)``,
+    ``v = softmax(loc_weight)`` (learned, ``weighted``) or ``1 / L`` each.
+
+    The template part returns the kernels of every level in one flat tuple
+    ``(cls_0, loc_0, cls_1, loc_1, …)``, which the search part takes back.
+
+    Args:
+        in_channels: Channels per level, e.g. ``[256, 256, 256]`` after the adjust neck.
+        num_anchors: ``k``.
+        hidden: Correlated channels of every level (default: the level's own, as pysot).
+        weighted: Learned softmax weights (pysot's r50 config) instead of the plain mean.
+    """
+
+    def __init__(self, in_channels: list[int], num_anchors: int = 5, hidden: int | None = None,
+                 weighted: bool = False):
+        super().__init__()
+        self.in_channels, self.num_anchors = list(in_channels), num_anchors
+        self.levels = nn.ModuleList(DepthwiseRPN(c, num_anchors, hidden or c) for c in self.in_channels)
+        self.weighted = weighted
+        if weighted:
+            self.cls_weight = nn.Parameter(torch.ones(len(self.in_channels)))
+            self.loc_weight = nn.Parameter(torch.ones(len(self.in_channels)))
+
+    def template(self, z: list[torch.Tensor]) -> tuple[torch.Tensor, ...]:
+        """``L`` exemplar maps → ``2L`` kernels ``(cls_0, loc_0, …)``."""
+        return tuple(kernel for level, z_l in zip(self.levels, z) for kernel in level.template(z_l))
+
+    def search(self, x: list[torch.Tensor], *kernels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """``L`` search maps + ``2L`` kernels → ``([B, 2k, R, R], [B, 4k, R, R])``, averaged over the levels."""
+        outs = [level.search(x_l, kernels[2 * i], kernels[2 * i + 1]) for i, (level, x_l) in
+                enumerate(zip(self.levels, x))]
+        n = len(outs)
+        if self.weighted:
+            w, v = F.softmax(self.cls_weight, 0), F.softmax(self.loc_weight, 0)
+        else:
+            w = v = torch.full((n,), 1.0 / n, device=outs[0][0].device)
+        cls = sum(w[i] * outs[i][0] for i in range(n))
+        loc = sum(v[i] * outs[i][1] for i in range(n))
+        return cls, loc

@@ -27,11 +27,16 @@ class Backbone(nn.Module):
     """Base class: a fully convolutional embedding with known geometry.
 
     Subclasses set ``feature_info`` (the last entry is the output of
-    :meth:`forward`), and implement :meth:`forward_intermediates` and
-    :meth:`feature_size`.
+    :meth:`forward`) and implement :meth:`forward_intermediates`; the default
+    :meth:`feature_size` runs it on PyTorch's meta device (exact for any
+    padding, dilation and stride, nothing computed), which a subclass may
+    replace by arithmetic.
     """
 
     feature_info: list[FeatureInfo]
+    #: What :func:`~siamtrack.models.pretrained.load_pretrained` loaded into it (a
+    #: :class:`~siamtrack.models.pretrained.PretrainedWeights`), or ``None``: random weights.
+    pretrained = None
 
     @property
     def out_channels(self) -> int:
@@ -45,7 +50,20 @@ class Backbone(nn.Module):
 
     def feature_size(self, input_size: int, layer: str | None = None) -> int:
         """Spatial side of feature map ``layer`` (default: the output) for a square input."""
-        raise NotImplementedError
+        from siamtrack.models.backbones.layers import probe_sizes
+
+        layer = layer or self.feature_info[-1].name
+        known = [f.name for f in self.feature_info]
+        if layer not in known:
+            raise KeyError(f"unknown layer {layer!r}; {type(self).__name__} publishes {known}")
+        return probe_sizes(self, lambda x: self.forward_intermediates(x, (layer,)), input_size)[layer]
+
+    def info(self, layer: str) -> FeatureInfo:
+        """The :class:`FeatureInfo` of ``layer``."""
+        for f in self.feature_info:
+            if f.name == layer:
+                return f
+        raise KeyError(f"unknown layer {layer!r}; {type(self).__name__} publishes {[f.name for f in self.feature_info]}")
 
     def forward_intermediates(self, x: torch.Tensor, layers: tuple[str, ...]) -> dict[str, torch.Tensor]:
         """Run the network and return the named feature maps.
@@ -63,3 +81,13 @@ class Backbone(nn.Module):
         """``[B, 3, H, W]`` → ``[B, out_channels, h, w]``."""
         name = self.feature_info[-1].name
         return self.forward_intermediates(x, (name,))[name]
+
+
+def pretrained_records(network: nn.Module) -> dict[str, dict]:
+    """``{module path: what was loaded}`` for every backbone of ``network`` that started from pretrained weights.
+
+    Plain data (source, file, sha256, layout, counts): the trainer stores it in
+    each checkpoint, export copies it into ``bundle.json``'s ``source``.
+    """
+    return {name or "backbone": m.pretrained.to_dict() for name, m in network.named_modules()
+            if isinstance(m, Backbone) and m.pretrained is not None}
