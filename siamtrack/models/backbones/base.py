@@ -28,9 +28,10 @@ class Backbone(nn.Module):
 
     Subclasses set ``feature_info`` (the last entry is the output of
     :meth:`forward`) and implement :meth:`forward_intermediates`; the default
-    :meth:`feature_size` runs it on PyTorch's meta device (exact for any
-    padding, dilation and stride, nothing computed), which a subclass may
-    replace by arithmetic.
+    :meth:`feature_size` is the convolution arithmetic of a chain network
+    (:func:`~siamtrack.models.backbones.layers.chain_sizes`: modules registered
+    in the order they run, residual shortcuts named ``downsample``), which a
+    network of another shape replaces.
     """
 
     feature_info: list[FeatureInfo]
@@ -50,13 +51,11 @@ class Backbone(nn.Module):
 
     def feature_size(self, input_size: int, layer: str | None = None) -> int:
         """Spatial side of feature map ``layer`` (default: the output) for a square input."""
-        from siamtrack.models.backbones.layers import probe_sizes
+        from siamtrack.models.backbones.layers import chain_sizes
 
         layer = layer or self.feature_info[-1].name
-        known = [f.name for f in self.feature_info]
-        if layer not in known:
-            raise KeyError(f"unknown layer {layer!r}; {type(self).__name__} publishes {known}")
-        return probe_sizes(self, lambda x: self.forward_intermediates(x, (layer,)), input_size)[layer]
+        self.info(layer)  # KeyError naming the published maps
+        return chain_sizes(self, input_size, [layer])[layer]
 
     def info(self, layer: str) -> FeatureInfo:
         """The :class:`FeatureInfo` of ``layer``."""

@@ -1,14 +1,13 @@
-"""Small parts the pretrained backbones share: eval-mode BatchNorm, the folded ImageNet input, size probing."""
+"""Small parts the pretrained backbones share: eval-mode BatchNorm, the folded ImageNet input, size arithmetic."""
 
 from __future__ import annotations
 
-import itertools
-from typing import Callable
+from typing import Sequence
 
 import torch
 from torch import nn
 
-__all__ = ["EvalBatchNorm2d", "ImageNetInput", "IMAGENET_MEAN", "IMAGENET_STD", "probe_sizes"]
+__all__ = ["EvalBatchNorm2d", "ImageNetInput", "IMAGENET_MEAN", "IMAGENET_STD", "chain_sizes"]
 
 #: torchvision's ImageNet normalisation (RGB, values in [0, 1]).
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -53,39 +52,35 @@ class ImageNetInput(nn.Module):
         return x.flip(1) * self.scale + self.shift
 
 
-def probe_sizes(module: nn.Module, run: Callable[[torch.Tensor], dict[str, torch.Tensor]],
-                input_size: int) -> dict[str, int]:
-    """Spatial sides of the maps ``run(x)`` returns for a square input, computed without any arithmetic.
+def chain_sizes(module: nn.Module, input_size: int, layers: Sequence[str]) -> dict[str, int]:
+    """Spatial sides of the named submodules' outputs for a square input, by the convolution arithmetic.
 
-    ``run`` is evaluated on PyTorch's ``meta`` device with the module's
-    parameters and buffers replaced by meta tensors: shapes propagate through
-    every padding, dilation and stride exactly as in a real forward pass, no
-    memory is allocated and nothing is computed.
+    For networks that are a chain: modules registered in the order they run
+    (torchvision's and pysot's MobileNetV2 and ResNets), residual shortcuts
+    named ``downsample`` (they run beside the main path and end at its size).
+    Every ``Conv2d`` and ``MaxPool2d`` on the path applies
+    ``(n + 2p − d (k − 1) − 1) // s + 1``; nothing is computed on tensors.
 
     Args:
-        module: The network whose tensors ``run`` uses.
-        run: ``run(x) -> {name: [B, C, h, w]}``, called inside :func:`torch.func.functional_call`.
+        module: The network.
         input_size: Side of the input.
+        layers: Names of submodules (``features.6``, ``layer3``).
 
     Returns:
-        ``{name: h}``.
+        ``{layer: side of its output}``.
     """
-    probe = _Probe(module, run)
-    tensors = itertools.chain(probe.named_parameters(), probe.named_buffers())
-    meta = {name: torch.empty_like(t, device="meta") for name, t in tensors}
-    x = torch.empty(1, 3, input_size, input_size, device="meta")
-    with torch.no_grad():
-        out = torch.func.functional_call(probe, meta, (x,))
-    return {name: int(t.shape[-1]) for name, t in out.items()}
-
-
-class _Probe(nn.Module):
-    """``run`` as a module's forward, so :func:`torch.func.functional_call` swaps ``net``'s tensors under it."""
-
-    def __init__(self, net: nn.Module, run: Callable[[torch.Tensor], dict[str, torch.Tensor]]) -> None:
-        super().__init__()
-        self.net = net
-        self._run = run
-
-    def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
-        return self._run(x)
+    path = [(name, m) for name, m in module.named_modules() if isinstance(m, (nn.Conv2d, nn.MaxPool2d))
+            and "downsample" not in name.split(".")]
+    sizes, out = [], input_size
+    for _, m in path:
+        k, s, p, d = (m.kernel_size, m.stride, m.padding, m.dilation)
+        k, s, p, d = (v[0] if isinstance(v, tuple) else v for v in (k, s, p, d))
+        out = (out + 2 * p - d * (k - 1) - 1) // s + 1
+        sizes.append(out)
+    result = {}
+    for layer in layers:
+        inside = [i for i, (name, _) in enumerate(path) if name == layer or name.startswith(layer + ".")]
+        if not inside:
+            raise KeyError(f"{type(module).__name__} has no convolution in {layer!r}")
+        result[layer] = sizes[inside[-1]]
+    return result
