@@ -3,12 +3,16 @@
 #   siamtrack-import source=siamfc-pytorch checkpoint=pretrained/siamfc_alexnet_e50.pth output=exported/siamfc_pytorch
 #   siamtrack-import source=pysot config=experiments/siamrpn_alex_dwxcorr/config.yaml \
 #       checkpoint=experiments/siamrpn_alex_dwxcorr/model.pth output=exported/pysot_alex
+#   siamtrack-import source=pysot config=experiments/siamrpn_r50_l234_dwxcorr/config.yaml \
+#       checkpoint=experiments/siamrpn_r50_l234_dwxcorr/model.pth output=exported/pysot_r50     (SiamRPN++;
+#       also siamrpn_mobilev2_l234_dwxcorr)
 # Hydra writes nothing: a failed import must leave the output folder (and a bundle already in it) as it was.
 defaults:
   - override hydra/job_logging: console   # messages on the console, no log file
   - override hydra/hydra_logging: none
   - _self_
-source: null         # siamfc-pytorch (Net(AlexNetV1, SiamFC), RGB) | pysot (siamrpn_alex_dwxcorr, BGR)
+source: null         # siamfc-pytorch (Net(AlexNetV1, SiamFC), RGB) | pysot (siamrpn_alex_dwxcorr, siamrpn_r50_l234_dwxcorr,
+                     # siamrpn_mobilev2_l234_dwxcorr; BGR)
 checkpoint: null     # the peer's .pth (state_dict, or pysot's {'state_dict': ...}); read with weights_only=True
 config: null         # pysot: the experiment's config.yaml (yaml.safe_load); siamfc-pytorch: none
 output: exported/imported

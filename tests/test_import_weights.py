@@ -580,7 +580,7 @@ def test_pickled_code_corrupt_and_foreign_files_are_refused_by_file(tmp_path):
 
 
 @pytest.mark.parametrize("edit, message", [
-    (lambda y: y.replace('TYPE: "alexnetlegacy"', 'TYPE: "resnet50"'), r"BACKBONE\.TYPE 'resnet50' is not supported"),
+    (lambda y: y.replace('TYPE: "alexnetlegacy"', 'TYPE: "resnet18"'), r"BACKBONE\.TYPE 'resnet18' is not supported"),
     (lambda y: y.replace("ADJUST: False", "ADJUST: True"), r"ADJUST\.ADJUST is true"),
     (lambda y: y.replace("    BASE_SIZE: 0\n", ""), r"expects a 29×29 score map.*BASE_SIZE 8"),
     (lambda y: y.replace("in_channels: 32", "in_channels: 256"), r"RPN\.KWARGS\.in_channels is 256.*gives 32"),

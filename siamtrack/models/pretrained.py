@@ -92,13 +92,14 @@ class Layout:
     init: Callable[[nn.Module], None] | None = None
 
 
-def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
+def read_state_dict(path: str | Path, what: str = "weights file") -> dict[str, torch.Tensor]:
     """A weights file as ``{name: tensor}``, read without running any pickled code.
 
     Args:
         path: A ``.pth``/``.pt`` holding a state dict, or a dict with a
             ``"state_dict"`` entry (pysot's training snapshots); ``module.``
             prefixes (``nn.DataParallel``) are dropped.
+        what: How messages name the file (``"checkpoint"`` for the importers).
 
     Raises:
         PretrainedError: naming the file when it is missing, unreadable, holds
@@ -106,32 +107,32 @@ def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
     """
     path = Path(path)
     if not path.is_file():
-        raise PretrainedError(f"weights file {path} does not exist")
+        raise PretrainedError(f"{what} {path} does not exist")
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch raises several types for corrupt, foreign or unsafe files
         found = re.search(r"Unsupported global: GLOBAL (\S+)", str(exc))
         if found:
             raise PretrainedError(
-                f"weights file {path} carries pickled code or objects ({found.group(1)}), which siamtrack never "
+                f"{what} {path} carries pickled code or objects ({found.group(1)}), which siamtrack never "
                 "loads; save the network's weights instead: torch.save(net.state_dict(), path)") from exc
         first = str(exc).splitlines()[0][:200] if str(exc) else ""
-        raise PretrainedError(f"weights file {path} cannot be read with torch.load(weights_only=True) "
+        raise PretrainedError(f"{what} {path} cannot be read with torch.load(weights_only=True) "
                               f"({type(exc).__name__}: {first}); it is truncated, corrupt or not a PyTorch file") \
             from exc
     if isinstance(data, dict) and isinstance(data.get("state_dict"), dict):
         data = data["state_dict"]  # pysot's snapshot {"epoch", "state_dict", "optimizer"}
     if not isinstance(data, dict) or not data:
-        raise PretrainedError(f"weights file {path} holds a {type(data).__name__}, not a state_dict "
+        raise PretrainedError(f"{what} {path} holds a {type(data).__name__}, not a state_dict "
                               "(a non-empty mapping of parameter names to tensors)")
     out: dict[str, torch.Tensor] = {}
     for key, value in data.items():
         if not isinstance(key, str) or not isinstance(value, torch.Tensor):
-            raise PretrainedError(f"weights file {path}: entry {key!r} is a {type(value).__name__}, not a tensor; "
+            raise PretrainedError(f"{what} {path}: entry {key!r} is a {type(value).__name__}, not a tensor; "
                                   "expected a state_dict (or {'state_dict': ...})")
         name = key[len("module."):] if key.startswith("module.") else key
         if name in out:
-            raise PretrainedError(f"weights file {path}: key {name!r} appears with and without 'module.'")
+            raise PretrainedError(f"{what} {path}: key {name!r} appears with and without 'module.'")
         out[name] = value
     return out
 

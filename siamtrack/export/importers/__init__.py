@@ -9,7 +9,9 @@ exports it like a trained checkpoint.
 
 ===================  ==========================================================
 ``siamfc-pytorch``   :mod:`siamtrack.export.importers.siamfc_pytorch`
-``pysot``            :mod:`siamtrack.export.importers.pysot` (``siamrpn_alex_dwxcorr``)
+``pysot``            :mod:`siamtrack.export.importers.pysot` (``siamrpn_alex_dwxcorr``; SiamRPN++
+                     ``siamrpn_r50_l234_dwxcorr``, ``siamrpn_mobilev2_l234_dwxcorr`` via
+                     :mod:`~siamtrack.export.importers.pysot_rpnpp`)
 ===================  ==========================================================
 """
 

@@ -1,4 +1,10 @@
-"""pysot (STVIR/pysot) SiamRPN AlexNet depth-wise (``siamrpn_alex_dwxcorr``) → a siamtrack SiamRPN.
+"""pysot (STVIR/pysot) SiamRPN / SiamRPN++ → a siamtrack SiamRPN.
+
+Three of pysot's experiments: the AlexNet depth-wise ``siamrpn_alex_dwxcorr``
+(this module) and SiamRPN++ ``siamrpn_r50_l234_dwxcorr`` /
+``siamrpn_mobilev2_l234_dwxcorr`` (:mod:`siamtrack.export.importers.pysot_rpnpp`,
+chosen by ``BACKBONE.TYPE``), which share the config reading, anchors and
+tracker settings here.
 
 pysot builds its network from a YAML experiment config merged over the
 defaults of ``pysot/core/config.py`` (``ModelBuilder``: backbone, optional
@@ -37,9 +43,8 @@ from siamtrack's own modules:
   runtime uses the bundle's context for both, the same for the published 0.5.
 * Input: pysot feeds cv2's BGR frames as raw 0–255 floats.
 
-Not imported: ResNet-50 / MobileNetV2 backbones with the ``ADJUST`` neck and
-``MultiRPN`` (SiamRPN++ ``r50_l234``), masks, the long-term tracker; each is
-refused by name.
+Not imported: masks (SiamMask), the refine head, the long-term tracker, other
+backbones (ResNet-18/34); each is refused by name.
 """
 
 from __future__ import annotations
@@ -51,6 +56,7 @@ from typing import Any
 
 import yaml
 
+from siamtrack.export.importers import pysot_rpnpp
 from siamtrack.export.importers.base import ImportedModel
 from siamtrack.export.importers.state_dict import WeightImportError, finite_positive, load_renamed, read_state_dict
 from siamtrack.export.onnx_export import ExportSpec
@@ -59,8 +65,8 @@ from siamtrack.models.rpn import DepthwiseRPN
 from siamtrack.models.siamrpn import SiamRPN
 from siamtrack.targets.anchors import AnchorGenerator
 
-__all__ = ["NAME", "DEFAULTS", "INPUT", "BACKBONE_KEYS", "Settings", "read_config", "parse_settings", "build_model",
-           "load"]
+__all__ = ["NAME", "DEFAULTS", "INPUT", "BACKBONE_KEYS", "Common", "Settings", "read_config", "parse_common",
+           "parse_settings", "build_model", "check_score_size", "load"]
 
 NAME = "pysot"
 
@@ -160,23 +166,24 @@ def _kwargs(given: Any, allowed: dict[str, Any], name: str, where: str) -> dict[
 
 def _refuse_unsupported(cfg: dict[str, Any], where: str) -> None:
     kind = cfg["BACKBONE"]["TYPE"]
-    if kind not in BACKBONE_KEYS:
+    if kind not in BACKBONE_KEYS and kind not in pysot_rpnpp.BACKBONES:
         raise WeightImportError(
             f"pysot config {where}: BACKBONE.TYPE {kind!r} is not supported; siamtrack imports pysot's AlexNet "
-            f"SiamRPN ({sorted(BACKBONE_KEYS)}). SiamRPN++ ResNet-50/MobileNetV2 (l234) needs pysot's dilated "
-            "backbones, the ADJUST neck and MultiRPN, which siamtrack does not have")
+            f"SiamRPN ({sorted(BACKBONE_KEYS)}) and SiamRPN++ ({sorted(pysot_rpnpp.BACKBONES)}, l234 dwxcorr)")
+    if cfg["MASK"]["MASK"] or cfg["REFINE"]["REFINE"]:
+        raise WeightImportError(f"pysot config {where}: MASK/REFINE (SiamMask) is not supported")
+    if cfg["TRACK"]["TYPE"] != "SiamRPNTracker":
+        raise WeightImportError(f"pysot config {where}: TRACK.TYPE {cfg['TRACK']['TYPE']!r} is not supported; "
+                                "siamtrack's runtime follows pysot's 'SiamRPNTracker'")
+    if kind in pysot_rpnpp.BACKBONES:
+        return  # its neck and head are checked by pysot_rpnpp.parse_architecture
     if cfg["ADJUST"]["ADJUST"]:
         raise WeightImportError(f"pysot config {where}: ADJUST.ADJUST is true (an {cfg['ADJUST']['TYPE']} neck); "
                                 "the AlexNet model has none: set ADJUST: {ADJUST: False} as "
                                 "experiments/siamrpn_alex_dwxcorr does")
-    if cfg["MASK"]["MASK"] or cfg["REFINE"]["REFINE"]:
-        raise WeightImportError(f"pysot config {where}: MASK/REFINE (SiamMask) is not supported")
     if cfg["RPN"]["TYPE"] != "DepthwiseRPN":
         raise WeightImportError(f"pysot config {where}: RPN.TYPE {cfg['RPN']['TYPE']!r} is not supported "
                                 "(only 'DepthwiseRPN', the siamrpn_alex_dwxcorr head)")
-    if cfg["TRACK"]["TYPE"] != "SiamRPNTracker":
-        raise WeightImportError(f"pysot config {where}: TRACK.TYPE {cfg['TRACK']['TYPE']!r} is not supported; "
-                                "siamtrack's runtime follows pysot's 'SiamRPNTracker'")
 
 
 @dataclass(frozen=True)
@@ -199,6 +206,62 @@ class Settings:
     tracker: dict[str, Any]
 
 
+@dataclass(frozen=True)
+class Common:
+    """What every pysot SiamRPN config says about anchors, crops and the tracker, checked."""
+
+    stride: int
+    ratios: list[float]
+    scales: list[float]
+    exemplar_size: int
+    search_size: int
+    base_size: int
+    context: float
+    tracker: dict[str, Any]
+
+    @property
+    def anchor_num(self) -> int:
+        return len(self.ratios) * len(self.scales)
+
+
+def parse_common(cfg: dict[str, Any], where: str, search_size: int | None, rpn_anchor_num: Any) -> Common:
+    """``ANCHOR`` and ``TRACK`` of a merged config; ``RPN.KWARGS.anchor_num`` is checked against the anchors.
+
+    Raises:
+        WeightImportError: naming the first inconsistent or mistyped key.
+    """
+    anchor, track = cfg["ANCHOR"], cfg["TRACK"]
+    stride = _number(anchor["STRIDE"], "ANCHOR.STRIDE", where, lo=1, integer=True)
+    for name in ("RATIOS", "SCALES"):
+        if not isinstance(anchor[name], list) or not anchor[name]:
+            raise WeightImportError(f"pysot config {where}: ANCHOR.{name} must be a non-empty list, "
+                                    f"got {anchor[name]!r}")
+    ratios = [_number(r, "ANCHOR.RATIOS", where, lo=1e-9) for r in anchor["RATIOS"]]
+    scales = [_number(v, "ANCHOR.SCALES", where, lo=1e-9) for v in anchor["SCALES"]]
+    k = len(ratios) * len(scales)
+    for name, value in (("ANCHOR.ANCHOR_NUM", anchor["ANCHOR_NUM"]), ("RPN.KWARGS.anchor_num", rpn_anchor_num)):
+        if value != k:
+            raise WeightImportError(f"pysot config {where}: {name} is {value}, but RATIOS × SCALES give {k} anchors")
+    if stride != 8:
+        raise WeightImportError(f"pysot config {where}: ANCHOR.STRIDE is {stride}; the backbone's stride is 8")
+    tracker = {
+        "penalty_k": _number(track["PENALTY_K"], "TRACK.PENALTY_K", where, lo=0),
+        "window_influence": _number(track["WINDOW_INFLUENCE"], "TRACK.WINDOW_INFLUENCE", where, lo=0, hi=1),
+        "lr": _number(track["LR"], "TRACK.LR", where, lo=0, hi=1),
+        "min_size": 10.0,  # pysot's _bbox_clip keeps both sides >= 10 px
+        "top_k": 0,        # siamtrack's optional NMS candidates: pysot has none
+        "nms_iou": 0.5,
+    }
+    return Common(
+        stride=stride, ratios=ratios, scales=scales,
+        exemplar_size=_number(track["EXEMPLAR_SIZE"], "TRACK.EXEMPLAR_SIZE", where, lo=1, integer=True),
+        search_size=int(search_size) if search_size else _number(track["INSTANCE_SIZE"], "TRACK.INSTANCE_SIZE",
+                                                                 where, lo=1, integer=True),
+        base_size=_number(track["BASE_SIZE"], "TRACK.BASE_SIZE", where, lo=0, integer=True),
+        context=_number(track["CONTEXT_AMOUNT"], "TRACK.CONTEXT_AMOUNT", where, lo=1e-9),
+        tracker=tracker)
+
+
 def parse_settings(cfg: dict[str, Any], where: str, search_size: int | None = None) -> Settings:
     """Check a merged config (:func:`read_config`) for the AlexNet SiamRPN and read its numbers.
 
@@ -211,41 +274,30 @@ def parse_settings(cfg: dict[str, Any], where: str, search_size: int | None = No
     channels = [int(c * width_mult) for c in _ALEXNET_WIDTHS]  # pysot's rounding, not siamtrack's even widths
     rpn = _kwargs(cfg["RPN"]["KWARGS"], _RPN_KWARGS, "RPN.KWARGS", where)
     rpn = {k: _number(v, f"RPN.KWARGS.{k}", where, lo=1, integer=True) for k, v in rpn.items()}
-    anchor, track = cfg["ANCHOR"], cfg["TRACK"]
-    stride = _number(anchor["STRIDE"], "ANCHOR.STRIDE", where, lo=1, integer=True)
-    for name in ("RATIOS", "SCALES"):
-        if not isinstance(anchor[name], list) or not anchor[name]:
-            raise WeightImportError(f"pysot config {where}: ANCHOR.{name} must be a non-empty list, "
-                                    f"got {anchor[name]!r}")
-    ratios = [_number(r, "ANCHOR.RATIOS", where, lo=1e-9) for r in anchor["RATIOS"]]
-    scales = [_number(v, "ANCHOR.SCALES", where, lo=1e-9) for v in anchor["SCALES"]]
-    k = len(ratios) * len(scales)
-    for name, value in (("ANCHOR.ANCHOR_NUM", anchor["ANCHOR_NUM"]), ("RPN.KWARGS.anchor_num", rpn["anchor_num"])):
-        if value != k:
-            raise WeightImportError(f"pysot config {where}: {name} is {value}, but RATIOS × SCALES give {k} anchors")
+    common = parse_common(cfg, where, search_size, rpn["anchor_num"])
     if rpn["in_channels"] != channels[-1]:
         raise WeightImportError(f"pysot config {where}: RPN.KWARGS.in_channels is {rpn['in_channels']}, but the "
                                 f"{cfg['BACKBONE']['TYPE']} backbone (width_mult {width_mult:g}) gives "
                                 f"{channels[-1]} channels")
-    if stride != 8:
-        raise WeightImportError(f"pysot config {where}: ANCHOR.STRIDE is {stride}; the AlexNet's stride is 8")
-    tracker = {
-        "penalty_k": _number(track["PENALTY_K"], "TRACK.PENALTY_K", where, lo=0),
-        "window_influence": _number(track["WINDOW_INFLUENCE"], "TRACK.WINDOW_INFLUENCE", where, lo=0, hi=1),
-        "lr": _number(track["LR"], "TRACK.LR", where, lo=0, hi=1),
-        "min_size": 10.0,  # pysot's _bbox_clip keeps both sides >= 10 px
-        "top_k": 0,        # siamtrack's optional NMS candidates: pysot has none
-        "nms_iou": 0.5,
-    }
     return Settings(
-        backbone=cfg["BACKBONE"]["TYPE"], width_mult=width_mult, channels=channels, anchor_num=k,
-        in_channels=rpn["in_channels"], hidden=rpn["out_channels"], stride=stride, ratios=ratios, scales=scales,
-        exemplar_size=_number(track["EXEMPLAR_SIZE"], "TRACK.EXEMPLAR_SIZE", where, lo=1, integer=True),
-        search_size=int(search_size) if search_size else _number(track["INSTANCE_SIZE"], "TRACK.INSTANCE_SIZE",
-                                                                 where, lo=1, integer=True),
-        base_size=_number(track["BASE_SIZE"], "TRACK.BASE_SIZE", where, lo=0, integer=True),
-        context=_number(track["CONTEXT_AMOUNT"], "TRACK.CONTEXT_AMOUNT", where, lo=1e-9),
-        tracker=tracker)
+        backbone=cfg["BACKBONE"]["TYPE"], width_mult=width_mult, channels=channels, anchor_num=common.anchor_num,
+        in_channels=rpn["in_channels"], hidden=rpn["out_channels"], stride=common.stride, ratios=common.ratios,
+        scales=common.scales, exemplar_size=common.exemplar_size, search_size=common.search_size,
+        base_size=common.base_size, context=common.context, tracker=common.tracker)
+
+
+def check_score_size(model: SiamRPN, common: Common | Settings, where: str, hint: str) -> None:
+    """The network's score map must be pysot's tracker's ``(INSTANCE − EXEMPLAR) // STRIDE + 1 + BASE_SIZE``, odd."""
+    z, s = common.exemplar_size, common.search_size
+    r = model.response_size(z, s)
+    pysot_r = (s - z) // common.stride + 1 + common.base_size
+    if r != pysot_r:
+        raise WeightImportError(f"pysot config {where}: pysot's tracker expects a {pysot_r}×{pysot_r} score map "
+                                f"((INSTANCE_SIZE {s} − EXEMPLAR_SIZE {z}) // {common.stride} + 1 + BASE_SIZE "
+                                f"{common.base_size}) but the network gives {r}×{r}; {hint}")
+    if r % 2 == 0:
+        raise WeightImportError(f"search size {s} gives an even score map ({r}×{r}), where pysot's anchor grid "
+                                "is off-centre by half a cell; choose a size giving an odd map (e.g. 255, 271, 287)")
 
 
 def build_model(st: Settings, where: str) -> SiamRPN:
@@ -254,22 +306,14 @@ def build_model(st: Settings, where: str) -> SiamRPN:
     anchors = AnchorGenerator(st.stride, st.ratios, st.scales, rounding="pysot")
     model = SiamRPN(AlexNet(channels=st.channels, groups=1, conv5_bn=True),
                     DepthwiseRPN(st.in_channels, num_anchors=st.anchor_num, hidden=st.hidden), anchors)
-    z, s = st.exemplar_size, st.search_size
-    r = model.response_size(z, s)
-    pysot_r = (s - z) // st.stride + 1 + st.base_size
-    if r != pysot_r:
-        raise WeightImportError(f"pysot config {where}: pysot's tracker expects a {pysot_r}×{pysot_r} score map "
-                                f"((INSTANCE_SIZE {s} − EXEMPLAR_SIZE {z}) // {st.stride} + 1 + BASE_SIZE "
-                                f"{st.base_size}) but the network gives {r}×{r}; the AlexNet model needs BASE_SIZE: 0")
-    if r % 2 == 0:
-        raise WeightImportError(f"search size {s} gives an even score map ({r}×{r}), where pysot's anchor grid "
-                                "is off-centre by half a cell; choose a size giving an odd map (e.g. 255, 271, 287)")
+    check_score_size(model, st, where, "the AlexNet model needs BASE_SIZE: 0")
     return model
 
 
 def load(checkpoint: str | Path, config: str | Path | None = None,
          search_size: int | None = None) -> ImportedModel:
-    """Rebuild pysot's ``siamrpn_alex_dwxcorr`` ``ModelBuilder`` as a siamtrack :class:`SiamRPN`.
+    """Rebuild pysot's ``ModelBuilder`` (``siamrpn_alex_dwxcorr``, ``siamrpn_r50_l234_dwxcorr``,
+    ``siamrpn_mobilev2_l234_dwxcorr``) as a siamtrack :class:`SiamRPN`.
 
     Args:
         checkpoint: The model's ``.pth`` (a state dict, or pysot's snapshot
@@ -285,6 +329,9 @@ def load(checkpoint: str | Path, config: str | Path | None = None,
         raise WeightImportError("source pysot needs config=<its experiments/<name>/config.yaml>")
     where = str(config)
     cfg = read_config(config)
+    _refuse_unsupported(cfg, where)
+    if cfg["BACKBONE"]["TYPE"] in pysot_rpnpp.BACKBONES:
+        return _load_rpnpp(cfg, checkpoint, where, search_size)
     st = parse_settings(cfg, where, search_size)
     model = build_model(st, where)
     modules = [*((f"backbone.{ours}", f"backbone.{theirs}") for ours, theirs in zip(_OURS, BACKBONE_KEYS[st.backbone])),
@@ -297,4 +344,21 @@ def load(checkpoint: str | Path, config: str | Path | None = None,
                     "channels": st.channels, "rpn": "DepthwiseRPN", "anchor_num": st.anchor_num,
                     "in_channels": st.in_channels, "out_channels": st.hidden, "anchor_stride": st.stride,
                     "anchor_ratios": st.ratios, "anchor_scales": st.scales, "anchor_rounding": "pysot"}
+    return ImportedModel(model.eval(), spec, architecture)
+
+
+def _load_rpnpp(cfg: dict[str, Any], checkpoint: str | Path, where: str, search_size: int | None) -> ImportedModel:
+    """:func:`load` for the SiamRPN++ experiments (:mod:`~siamtrack.export.importers.pysot_rpnpp`)."""
+    arch, backbone = pysot_rpnpp.parse_architecture(cfg, where)
+    common = parse_common(cfg, where, search_size, arch.anchor_num)
+    anchors = AnchorGenerator(common.stride, common.ratios, common.scales, rounding="pysot")
+    model = pysot_rpnpp.build_network(arch, backbone, anchors, common.exemplar_size, common.search_size, where)
+    check_score_size(model, common, where, "set TRACK.BASE_SIZE: 8 as pysot's SiamRPN++ configs do")
+    load_renamed(model, read_state_dict(checkpoint), pysot_rpnpp.key_modules(arch), str(checkpoint),
+                 f"pysot's ModelBuilder ({arch.backbone} + AdjustAllLayer + MultiRPN) of {where}")
+    spec = ExportSpec(family=arch.family, exemplar_size=common.exemplar_size, search_size=common.search_size,
+                      context=common.context, input=dict(INPUT), tracker=dict(common.tracker))
+    architecture = {"meta_arc": cfg["META_ARC"], **arch.describe(), "anchor_num": arch.anchor_num,
+                    "anchor_stride": common.stride, "anchor_ratios": common.ratios, "anchor_scales": common.scales,
+                    "anchor_rounding": "pysot"}
     return ImportedModel(model.eval(), spec, architecture)

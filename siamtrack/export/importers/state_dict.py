@@ -11,12 +11,14 @@ is refused, never executed.
 from __future__ import annotations
 
 import math
-import re
 from pathlib import Path
 from typing import Sequence
 
 import torch
 from torch import nn
+
+from siamtrack.models.pretrained import PretrainedError
+from siamtrack.models.pretrained import read_state_dict as _read_weights
 
 __all__ = ["WeightImportError", "finite_positive", "load_renamed", "read_state_dict", "rename_table", "require_tensor"]
 
@@ -28,13 +30,11 @@ class WeightImportError(ValueError):
     """A peer's checkpoint or config cannot be imported; the message names the file and key."""
 
 
-def _unsafe_global(message: str) -> str | None:
-    found = re.search(r"Unsupported global: GLOBAL (\S+)", message)
-    return found.group(1) if found else None
-
-
 def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
     """Load a peer's weights as ``{name: tensor}`` without running any pickled code.
+
+    :func:`siamtrack.models.pretrained.read_state_dict` (the one reader of
+    weight files), its errors as :class:`WeightImportError`.
 
     Args:
         path: A ``.pth`` holding a state dict, or a dict with a ``"state_dict"``
@@ -48,35 +48,10 @@ def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
             pickled objects (e.g. a whole ``nn.Module`` saved with ``torch.save(net)``),
             or is not a mapping of names to tensors (the offending key is named).
     """
-    path = Path(path)
-    if not path.is_file():
-        raise WeightImportError(f"checkpoint {path} does not exist")
     try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises several types for corrupt, foreign or unsafe files
-        culprit = _unsafe_global(str(exc))
-        if culprit:
-            raise WeightImportError(
-                f"checkpoint {path} carries pickled code or objects ({culprit}), which siamtrack never "
-                "loads; save the network's weights instead: torch.save(net.state_dict(), path)") from exc
-        raise WeightImportError(f"checkpoint {path} cannot be read with torch.load(weights_only=True) "
-                                f"({type(exc).__name__}: {str(exc).splitlines()[0][:200] if str(exc) else ''}); "
-                                "it is truncated, corrupt or not a PyTorch file") from exc
-    if isinstance(data, dict) and isinstance(data.get("state_dict"), dict):
-        data = data["state_dict"]  # pysot's snapshot {"epoch", "state_dict", "optimizer"}
-    if not isinstance(data, dict) or not data:
-        raise WeightImportError(f"checkpoint {path} holds a {type(data).__name__}, not a state_dict "
-                                "(a non-empty mapping of parameter names to tensors)")
-    out: dict[str, torch.Tensor] = {}
-    for key, value in data.items():
-        if not isinstance(key, str) or not isinstance(value, torch.Tensor):
-            raise WeightImportError(f"checkpoint {path}: entry {key!r} is a {type(value).__name__}, not a tensor; "
-                                    "expected a state_dict (or {'state_dict': ...})")
-        name = key[len("module."):] if key.startswith("module.") else key
-        if name in out:
-            raise WeightImportError(f"checkpoint {path}: key {name!r} appears with and without 'module.'")
-        out[name] = value
-    return out
+        return _read_weights(path, what="checkpoint")
+    except PretrainedError as exc:
+        raise WeightImportError(str(exc)) from exc.__cause__
 
 
 def require_tensor(state: dict[str, torch.Tensor], key: str, where: str, ndim: int) -> torch.Tensor:
@@ -101,7 +76,7 @@ def rename_table(model: nn.Module, modules: Sequence[tuple[str, str]]) -> dict[s
         model: The siamtrack network to fill.
         modules: ``(siamtrack module path, peer module path)`` pairs, e.g.
             ``("backbone.conv5", "backbone.conv5.0")``; a tensor ``<ours>.<leaf>``
-            is read from ``<theirs>.<leaf>``.
+            is read from ``<theirs>.<leaf>``, a tensor named ``<ours>`` itself from ``<theirs>``.
 
     Raises:
         RuntimeError: if the table leaves a tensor of ``model`` uncovered or covers
@@ -111,7 +86,7 @@ def rename_table(model: nn.Module, modules: Sequence[tuple[str, str]]) -> dict[s
     covered: dict[str, int] = {name: 0 for name in model.state_dict()}
     for ours, theirs in modules:
         for name in covered:
-            if name.startswith(ours + "."):
+            if name == ours or name.startswith(ours + "."):  # a module's tensors, or one tensor by its name
                 table[theirs + name[len(ours):]] = name
                 covered[name] += 1
     wrong = [name for name, count in covered.items() if count != 1]
