@@ -25,6 +25,8 @@ SCRIPTS = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scrip
 #: Apps composing configs/train.yaml: its groups are theirs. The others compose a config with no group.
 TRAIN_CONFIG_APPS = {"siamtrack-train", "siamtrack-bench", "siamtrack-data"}
 TRAIN_GROUPS = ("model", "data", "optim", "schedule", "trainer", "experiment")
+#: Apps with no Hydra config (argparse): their help lists their commands instead of config groups.
+ARGPARSE_APPS = {"siamtrack-weights": ("list", "fetch", "path")}
 
 
 def run_script(name: str, *args: str, monkeypatch, capsys) -> tuple[int, str, str]:
@@ -44,7 +46,7 @@ def group_lines() -> list[str]:
 
 def test_every_app_is_a_console_script():
     assert set(SCRIPTS) == {f"siamtrack-{a}" for a in ("train", "export", "track", "eval", "bench", "data",
-                                                       "import", "trax")}
+                                                       "import", "trax", "weights")}
 
 
 @pytest.mark.parametrize("name", sorted(SCRIPTS))
@@ -58,6 +60,9 @@ def test_help_lists_the_apps_own_groups_on_stdout(name, monkeypatch, capsys):
     if name in TRAIN_CONFIG_APPS:
         start = lines.index(expected[0])
         assert lines[start:start + len(expected)] == expected
+    elif name in ARGPARSE_APPS:
+        usage = out.split("\n\n", 1)[0]
+        assert all(command in usage for command in ARGPARSE_APPS[name]) and listed == []
     else:
         groups = out.split("== Configuration groups", 1)[1].split("== Config (", 1)[0]
         assert "composes no group" in groups

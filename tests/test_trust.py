@@ -142,6 +142,8 @@ LIVE = ["open", "savetxt", "torch_load", "prefix", "all"]
 @pytest.mark.parametrize("path", sorted((ROOT / "configs/model").glob("*.yaml")), ids=lambda p: p.stem)
 def test_every_model_config_builds_through_the_registry_like_hydra(path):
     cfg = compose_train(f"model={path.stem}")
+    if cfg.model.net.get("backbone", {}).get("pretrained"):  # experiment=tiny's width has no pretrained weights
+        cfg = compose_train(f"model={path.stem}", "model.net.backbone.pretrained=null")
     tree = OmegaConf.to_container(cfg.model.net, resolve=True)
     torch.manual_seed(0)
     ours = build_network(tree, f"configs/model/{path.name}").state_dict()
@@ -149,6 +151,18 @@ def test_every_model_config_builds_through_the_registry_like_hydra(path):
     hydra = instantiate(cfg.model.net).state_dict()
     assert ours.keys() == hydra.keys()
     assert all(torch.equal(ours[k], hydra[k]) for k in ours)  # same parts, same order, same initial weights
+
+
+def test_a_stored_tree_never_loads_the_pretrained_file_it_names(tmp_path):
+    """The checkpoint's weights replace the network's, and a stored tree must not make siamtrack read a file."""
+    victim = tmp_path / "weights.pt"
+    victim.write_bytes(b"never read")
+    cfg = compose_train("model=siamfc_mobilenetv2", f"model.net.backbone.pretrained={victim}")
+    tree = OmegaConf.to_container(cfg.model.net, resolve=True)
+    net = build_network(tree, "a checkpoint")
+    assert net.backbone.pretrained is None
+    with pytest.raises(Exception, match="cannot be read with torch.load"):  # Hydra (the user's own config) does read it
+        instantiate(cfg.model.net)
 
 
 def test_registered_names_are_the_real_dotted_paths_of_the_parts():

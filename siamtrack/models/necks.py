@@ -45,21 +45,36 @@ class AdjustNeck(nn.Module):
 
     Args:
         in_channels: Channels of each level, e.g. ``[512, 1024, 2048]``.
-        out_channels: Channels after the neck (one number for every level, or one per level).
+        out_channels: Channels after the neck (one number for every level, or one per level); ``None``:
+            no adjust layer, the features pass unchanged (only the template crop), e.g. to track with
+            ImageNet features and no training at all.
         template_crop: Side of the template's centre crop; ``None``: no crop.
+        norm: A BatchNorm after each 1×1 conv (pysot); without, the neck is one linear map per level.
+        identity_init: Start each 1×1 conv as the identity (needs ``out == in`` and no ``norm``): training
+            then starts from the pretrained features' own correlation, the tracker they make untrained.
     """
 
-    def __init__(self, in_channels: int | Sequence[int], out_channels: int | Sequence[int] = 256,
-                 template_crop: int | None = 7):
+    def __init__(self, in_channels: int | Sequence[int], out_channels: int | Sequence[int] | None = 256,
+                 template_crop: int | None = 7, norm: bool = True, identity_init: bool = False):
         super().__init__()
         ins = [int(in_channels)] if isinstance(in_channels, int) else [int(c) for c in in_channels]
-        outs = [int(out_channels)] * len(ins) if isinstance(out_channels, int) else [int(c) for c in out_channels]
+        if out_channels is None:
+            outs = list(ins)
+        else:
+            outs = [int(out_channels)] * len(ins) if isinstance(out_channels, int) else [int(c) for c in out_channels]
         if len(outs) != len(ins):
             raise ValueError(f"AdjustNeck: {len(ins)} input levels but {len(outs)} output widths {outs}")
         if template_crop is not None and int(template_crop) < 1:
             raise ValueError(f"AdjustNeck template_crop must be >= 1 or null, got {template_crop}")
-        self.levels = nn.ModuleList(nn.Sequential(nn.Conv2d(i, o, 1, bias=False), nn.BatchNorm2d(o))
+        if identity_init and (norm or outs != ins):
+            raise ValueError(f"AdjustNeck identity_init needs out_channels equal to in_channels {ins} (got {outs}) "
+                             "and norm=false")
+        self.levels = nn.ModuleList(nn.Identity() if out_channels is None else
+                                    nn.Sequential(nn.Conv2d(i, o, 1, bias=False), *([nn.BatchNorm2d(o)] if norm else []))
                                     for i, o in zip(ins, outs))
+        if identity_init:
+            for level in self.levels:
+                nn.init.dirac_(level[0].weight)
         self.out_channels = outs
         self.template_crop = None if template_crop is None else int(template_crop)
 
