@@ -44,6 +44,7 @@ from siamtrack.engine.distributed import max_parameter_divergence
 from siamtrack.engine.run_lock import acquire_run_lock, release_run_lock, remove_stale_temporaries
 from siamtrack.engine.settings import ConfigError, check_choice, check_int, check_number
 from siamtrack.engine.tasks.base import NonFiniteLossError
+from siamtrack.torchvision_loader import TorchvisionUnavailable, load_torchvision
 
 if TYPE_CHECKING:
     from siamtrack.engine.trainer import Trainer, TrainerConfig
@@ -442,6 +443,15 @@ class ImageSummaries(Hook):
 
     def __init__(self, images_every: int = 500):
         self.images_every = images_every
+
+    def register(self, trainer: "Trainer") -> None:
+        super().register(trainer)
+        if self.images_every and trainer.dist.is_main:
+            # The grids draw boxes with torchvision: a torchvision that cannot load fails now, not at step 500.
+            try:
+                load_torchvision(f"trainer.images_every={self.images_every} (boxes drawn into TensorBoard images)")
+            except TorchvisionUnavailable as exc:
+                raise ConfigError(f"{exc}; or set trainer.images_every=0") from exc
 
     def after_step(self) -> None:
         if self.images_every and self.trainer.step % self.images_every == 0:

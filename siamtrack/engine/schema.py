@@ -89,6 +89,10 @@ def _own_callable(target: str, where: str) -> Any:
     try:
         return get_object(target)
     except (ImportError, AttributeError, ValueError) as exc:
+        cause = exc.__cause__  # Hydra chains what failed inside the import
+        misspelt = cause is None or (isinstance(cause, ModuleNotFoundError) and target.startswith(cause.name or ""))
+        if not misspelt:  # the module exists but failed to load (a dependency that cannot import, say)
+            raise ConfigError(f"{where}={target!r} cannot be loaded: {cause}") from exc
         raise ConfigError(f"{where}={target!r} names nothing in siamtrack ({exc}); check the spelling") from exc
 
 

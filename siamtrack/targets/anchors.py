@@ -40,7 +40,8 @@ from dataclasses import dataclass
 from typing import Any, Sequence
 
 import torch
-from torchvision.ops import box_convert, box_iou
+
+from siamtrack.torchvision_loader import load_torchvision
 
 __all__ = [
     "ANCHOR_ORDER",
@@ -302,8 +303,9 @@ def assign_targets(anchors: torch.Tensor, boxes: torch.Tensor, cfg: AssignConfig
     if len(seeds) != b:
         raise ValueError(f"{len(seeds)} seeds for {b} boxes")
     negative = torch.zeros(b, dtype=torch.bool) if negative is None else negative.detach().cpu().bool().reshape(b)
-    targets = box_convert(boxes, "xywh", "cxcywh")
-    iou = box_iou(box_convert(anchors, "cxcywh", "xyxy"), box_convert(boxes, "xywh", "xyxy")).T  # [B, A]
+    ops = load_torchvision("SiamRPN anchor assignment").ops  # imported here: only the RPN family needs it
+    targets = ops.box_convert(boxes, "xywh", "cxcywh")
+    iou = ops.box_iou(ops.box_convert(anchors, "cxcywh", "xyxy"), ops.box_convert(boxes, "xywh", "xyxy")).T  # [B, A]
     labels = torch.full(iou.shape, -1, dtype=torch.int64)
     window = cfg.neg_pair_radius * stride
     lo, hi = anchors[:, :2].min(0).values - stride, anchors[:, :2].max(0).values + stride

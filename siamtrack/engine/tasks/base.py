@@ -15,6 +15,8 @@ from typing import Callable
 import torch
 from torch import nn
 
+from siamtrack.torchvision_loader import load_torchvision
+
 Batch = dict[str, torch.Tensor]
 
 
@@ -104,12 +106,11 @@ def bgr_to_rgb01(x: torch.Tensor) -> torch.Tensor:
 
 def draw_boxes(images: torch.Tensor, boxes: torch.Tensor) -> torch.Tensor:
     """Draw one ``(x, y, w, h)`` box per image in green (torchvision's drawing op)."""
-    from torchvision.utils import draw_bounding_boxes
-    from torchvision.ops import box_convert
-
+    torchvision = load_torchvision("drawing boxes into TensorBoard images (trainer.images_every)")
     out = []
     for img, b in zip(images, boxes):
-        xyxy = box_convert(b[None].float(), "xywh", "xyxy")
-        drawn = draw_bounding_boxes((img * 255).to(torch.uint8).cpu(), xyxy.cpu(), colors="lime", width=2)
+        xyxy = torchvision.ops.box_convert(b[None].float(), "xywh", "xyxy")
+        drawn = torchvision.utils.draw_bounding_boxes((img * 255).to(torch.uint8).cpu(), xyxy.cpu(), colors="lime",
+                                                      width=2)
         out.append(drawn.float().div(255).to(images.device))
     return torch.stack(out)

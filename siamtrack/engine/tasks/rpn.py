@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import torch
 from torch import nn
-from torchvision.ops import box_convert, box_iou, nms
-from torchvision.utils import draw_bounding_boxes
 
 from siamtrack.engine.tasks.base import Batch, Task, bgr_to_rgb01, draw_boxes
 from siamtrack.losses.rpn import POSITIVE_WEIGHTINGS, REG_LOSSES, rpn_loss
 from siamtrack.targets.anchors import AssignConfig, anchor_deltas, assign_targets, box_seeds, decode
+from siamtrack.torchvision_loader import load_torchvision
+
+# Box ops, NMS and drawing: loaded with the module, so a torchvision that cannot load stops the family's
+# configuration with the reason instead of a bare "operator torchvision::nms does not exist".
+tv = load_torchvision("the siamrpn family")
 
 
 class RPNTask(Task):
@@ -100,8 +103,9 @@ class RPNTask(Task):
         parts = [self._loss(cls[i:i + 1], loc[i:i + 1], labels[i:i + 1], deltas[i:i + 1])
                  for i in range(cls.shape[0])]
         best = _top_boxes(cls, loc, anchors, 1)[0][:, 0]  # [B, 4] cxcywh
-        target = box_convert(batch["box"].float(), "xywh", "cxcywh")
-        iou = box_iou(box_convert(best, "cxcywh", "xyxy"), box_convert(target, "cxcywh", "xyxy")).diagonal()
+        target = tv.ops.box_convert(batch["box"].float(), "xywh", "cxcywh")
+        iou = tv.ops.box_iou(tv.ops.box_convert(best, "cxcywh", "xyxy"),
+                             tv.ops.box_convert(target, "cxcywh", "xyxy")).diagonal()
         return {"loss": torch.stack([p[0] for p in parts]), "cls_loss": torch.stack([p[1] for p in parts]),
                 "reg_loss": torch.stack([p[2] for p in parts]), "top1_iou": iou,
                 "peak_error_px": (best[:, :2] - target[:, :2]).norm(dim=1)}
@@ -118,9 +122,9 @@ class RPNTask(Task):
         search = draw_boxes(bgr_to_rgb01(x), batch["box"][:n])
         drawn = []
         for img, b, sc in zip(search, boxes, scores):
-            xyxy = box_convert(b[sc >= 0], "cxcywh", "xyxy").clamp(0, s)
-            drawn.append(draw_bounding_boxes((img * 255).to(torch.uint8).cpu(), xyxy.cpu(), colors="red",
-                                             width=1).float().div(255))
+            xyxy = tv.ops.box_convert(b[sc >= 0], "cxcywh", "xyxy").clamp(0, s)
+            drawn.append(tv.utils.draw_bounding_boxes((img * 255).to(torch.uint8).cpu(), xyxy.cpu(), colors="red",
+                                                      width=1).float().div(255))
         exemplar = torch.nn.functional.pad(bgr_to_rgb01(z), [0, s - z.shape[-1], 0, s - z.shape[-2]])
         return {"pairs": torch.cat([exemplar.cpu(), torch.stack(drawn)], 3)}
 
@@ -146,7 +150,7 @@ def _top_boxes(cls: torch.Tensor, loc: torch.Tensor, anchors: torch.Tensor, top:
     for i in range(b):
         keep = fg[i].argsort(descending=True)
         if nms_iou is not None:
-            keep = nms(box_convert(boxes[i], "cxcywh", "xyxy"), fg[i], nms_iou)
+            keep = tv.ops.nms(tv.ops.box_convert(boxes[i], "cxcywh", "xyxy"), fg[i], nms_iou)
         keep = keep[:top]
         out_boxes[i, :len(keep)] = boxes[i, keep]
         out_scores[i, :len(keep)] = fg[i, keep]
