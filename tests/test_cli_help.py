@@ -109,7 +109,12 @@ def test_train_apps_name_the_extra_when_torch_is_missing(monkeypatch):
     monkeypatch.setattr(sys, "argv", ["siamtrack-data", "photos"])
     with pytest.raises(SystemExit, match=r"^siamtrack-data photos needs the train extra"):
         data_main()
-    for app in (entry_points.train, entry_points.export, entry_points.import_weights, entry_points.bench):
+    for app in (entry_points.train, entry_points.import_weights, entry_points.bench):
         with pytest.raises(SystemExit) as exited:
             app()
         assert str(exited.value).endswith(TRAIN_INSTALL)
+    # siamtrack-export re-tunes bundles without torch (test_export.py); only its checkpoint path needs the extra.
+    monkeypatch.setattr(sys, "argv", ["siamtrack-export", "checkpoint=x.pt", "output=never"])
+    with pytest.raises(SystemExit, match=r"^siamtrack-export checkpoint=\.\.\. needs the train extra") as exited:
+        importlib.import_module(SCRIPTS["siamtrack-export"].partition(":")[0]).main()
+    assert str(exited.value).endswith(TRAIN_INSTALL)

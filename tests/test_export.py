@@ -176,3 +176,30 @@ def test_retune_adds_an_optional_tracker_key_only_when_allowed(tmp_path):
     tuned = load_bundle_meta(tmp_path / "new")
     assert tuned.tracker["template_rate"] == 0.03 and tuned.params.template_rate == 0.03
     assert tuned.source["retuned"]["overrides"] == {"template_rate": 0.03}
+
+
+#: Run first in a subprocess: every module of the train extra unimportable, as in ``pip install siamtrack``.
+WITHOUT_TRAIN_EXTRA = ("import sys\n"
+                       "sys.modules.update(dict.fromkeys(('torch', 'torchvision', 'tensorboard', 'onnx', 'onnxscript')))\n")
+
+
+def test_retune_runs_without_the_train_extra_and_checkpoint_export_names_it(tmp_path, subprocess_env):
+    import subprocess
+
+    from conftest import PYTHON
+
+    old = make_toy_bundle(tmp_path / "old")
+    app = WITHOUT_TRAIN_EXTRA + "from siamtrack.cli.export import main\nsys.argv[0] = 'siamtrack-export'\nmain()\n"
+
+    def run(*args: str) -> subprocess.CompletedProcess:
+        return subprocess.run([PYTHON, "-c", app, *args], cwd=tmp_path, env=subprocess_env, capture_output=True,
+                              text=True, timeout=120)
+
+    tuned = run(f"bundle={old}", f"output={tmp_path / 'new'}", "+tracker.window_influence=0.25")
+    assert tuned.returncode == 0, tuned.stderr
+    meta = load_bundle_meta(tmp_path / "new")
+    assert meta.tracker == {**load_bundle_meta(old).tracker, "window_influence": 0.25}
+    refused = run(f"checkpoint={tmp_path / 'x.pt'}", f"output={tmp_path / 'never'}")
+    assert refused.returncode == 1 and not (tmp_path / "never").exists()
+    assert refused.stderr.strip().endswith("needs the train extra (torch, torchvision, tensorboard, onnx, onnxscript "
+                                           "not installed): pip install 'siamtrack[train]'"), refused.stderr

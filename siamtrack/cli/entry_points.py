@@ -3,6 +3,8 @@
 A torch-free install (``pip install siamtrack``) still carries these scripts;
 run there, they name the extra to install instead of failing on ``import
 torch``. Each app's module is imported only after that check.
+``siamtrack-export`` is not among them: re-tuning a bundle needs no torch, and
+its checkpoint path checks for the extra itself (:mod:`siamtrack.cli.export`).
 """
 
 from __future__ import annotations
@@ -20,11 +22,6 @@ def _run(module: str, prog: str) -> None:
 def train() -> None:
     """``siamtrack-train`` (:mod:`siamtrack.cli.train`)."""
     _run("siamtrack.cli.train", "siamtrack-train")
-
-
-def export() -> None:
-    """``siamtrack-export`` (:mod:`siamtrack.cli.export`)."""
-    _run("siamtrack.cli.export", "siamtrack-export")
 
 
 def import_weights() -> None:

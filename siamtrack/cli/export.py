@@ -1,5 +1,10 @@
 """``siamtrack-export``: checkpoint → ONNX bundle (template + search graphs + bundle.json); or bundle → a copy
-with new tracker settings (:mod:`siamtrack.export.retune`)."""
+with new tracker settings (:mod:`siamtrack.export.retune`).
+
+Re-tuning reads and writes bundles only, so it runs in the torch-free install
+(``pip install siamtrack``); torch, onnx and the networks are imported only on
+the checkpoint path, which names the ``train`` extra when it is missing.
+"""
 
 from __future__ import annotations
 
@@ -10,33 +15,38 @@ from typing import Callable, TypeVar
 
 from omegaconf import DictConfig, OmegaConf
 
-from siamtrack.cli._hydra import run_hydra
-from siamtrack.engine.checkpoint import CheckpointError
-from siamtrack.export.bundle_from_checkpoint import export_checkpoint
-from siamtrack.export.parity import ParityError
-from siamtrack.export.quantize import QuantizationError, QuantizeConfig
+from siamtrack.cli._hydra import require_train_extra, run_hydra
 from siamtrack.export.retune import retune_bundle
-from siamtrack.models.registry import UnsafeConfigError
 from siamtrack.runtime.bundle import BundleError
 
 log = logging.getLogger(__name__)
 T = TypeVar("T")
 
 #: Errors reported as one ``error: ...`` message (exit code 1) instead of a traceback; the
-#: output folder is unchanged whenever one of them is raised.
-REPORTED_ERRORS = (CheckpointError, UnsafeConfigError, BundleError, ParityError, QuantizationError, ValueError,
-                   KeyError, FileNotFoundError)
+#: output folder is unchanged whenever one of them is raised. The checkpoint path adds its own
+#: (:func:`_checkpoint_errors`).
+REPORTED_ERRORS = (BundleError, ValueError, KeyError, FileNotFoundError)
 
 
 USAGE = ("usage: siamtrack-export checkpoint=<runs/.../step_XXXXXXXX.pt> output=exported/<name>\n"
          "       siamtrack-export bundle=exported/<name> output=exported/<name> +tracker.<key>=<value> ...")
 
 
-def _or_exit(output: str, call: Callable[[], T]) -> T:
-    """``call()``; one of :data:`REPORTED_ERRORS` ends the app as an ``error:`` line (``output`` is unchanged)."""
+def _checkpoint_errors() -> tuple[type[Exception], ...]:
+    """:data:`REPORTED_ERRORS` and the checkpoint path's own (their modules import torch)."""
+    from siamtrack.engine.checkpoint import CheckpointError
+    from siamtrack.export.parity import ParityError
+    from siamtrack.export.quantize import QuantizationError
+    from siamtrack.models.registry import UnsafeConfigError
+
+    return (*REPORTED_ERRORS, CheckpointError, UnsafeConfigError, ParityError, QuantizationError)
+
+
+def _or_exit(output: str, call: Callable[[], T], errors: tuple[type[Exception], ...] = REPORTED_ERRORS) -> T:
+    """``call()``; one of ``errors`` ends the app as an ``error:`` line (``output`` is unchanged)."""
     try:
         return call()
-    except REPORTED_ERRORS as exc:
+    except errors as exc:
         text = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         sys.exit(f"error: {text}\nnothing was written to {Path(output)}")
 
@@ -58,10 +68,15 @@ def _export(cfg: DictConfig) -> None:
         return
     if not cfg.checkpoint:
         raise SystemExit(USAGE)
+    require_train_extra("siamtrack-export checkpoint=...")
+    from siamtrack.export.bundle_from_checkpoint import export_checkpoint
+    from siamtrack.export.quantize import QuantizeConfig
+
     quant = OmegaConf.to_container(cfg.quantize_options, resolve=True) if cfg.quantize_options else {}
     meta, report = _or_exit(cfg.output, lambda: export_checkpoint(
         cfg.checkpoint, cfg.output, search_size=cfg.search_size, tracker_overrides=overrides, opset=cfg.opset,
-        tolerance=cfg.tolerance, quantize=cfg.quantize, quantize_config=QuantizeConfig(**quant)))
+        tolerance=cfg.tolerance, quantize=cfg.quantize, quantize_config=QuantizeConfig(**quant)),
+        _checkpoint_errors())
     log.info(report)
     if meta.precision == "int8":
         agree = meta.quantization["fp32_agreement"]
