@@ -5,9 +5,10 @@
     for hook in hooks: hook.before_train()          # in priority order
     for batch in loader:
         for hook in hooks: hook.before_step()
+        trainer.lrs = each optimiser's current rate  # the rate this step trains at
         stats = task.train_step(...)                 # NonFiniteLossError: hook.on_nonfinite(error)
-        schedules step; trainer.step += 1
-        for hook in hooks: hook.after_step()
+        schedules step; trainer.step += 1            # the optimisers now hold the next step's rate
+        for hook in hooks: hook.after_step()         # trainer.step == 1 after the first step
     for hook in reversed(hooks): hook.after_train()  # also after an error, for the hooks whose
                                                      # before_train ran (set-up is undone in reverse)
 
@@ -112,7 +113,13 @@ class Hook:
         return None
 
     def after_step(self) -> None:
-        """After each step; ``trainer.step`` counts it, ``trainer.stats`` holds its statistics."""
+        """After each step, which ``trainer.step`` already counts: 1 after the first step, ``max_steps`` after the last.
+
+        ``trainer.stats`` holds the step's statistics and ``trainer.lrs`` the learning rate it trained
+        at, per optimiser. The schedules have already stepped, so an optimiser's ``param_groups`` (and
+        its scheduler's ``get_last_lr()``) hold the *next* step's rate; in :meth:`before_step`,
+        ``trainer.step`` is the number of steps done before this one (0 for the first).
+        """
 
     def after_train(self) -> None:
         """After the loop, also when it failed (``trainer.completed`` is then ``False``)."""
@@ -325,8 +332,10 @@ class TrainLogger(Hook):
     While the bar is shown, console log messages are written through it (``tqdm.write``), so a
     message line never breaks the bar; log files are unaffected.
 
-    Scalars: ``train/<stat>`` of the task, ``train/grad_norm_<optimiser>``,
-    ``train/lr``, ``train/pairs_per_s`` (global pairs, smoothed) and ``train/skipped_steps``.
+    Scalars: ``train/<stat>`` of the task, ``train/grad_norm_<optimiser>``, the learning rate each
+    logged step trained at (``train/lr``; with several optimisers, as ALTO and the ensemble have,
+    ``train/lr_<optimiser>`` for each), ``train/pairs_per_s`` (global pairs, smoothed) and
+    ``train/skipped_steps``. The bar shows the first optimiser's rate.
     """
 
     priority = LOGGING
@@ -352,16 +361,19 @@ class TrainLogger(Hook):
         now = time.perf_counter()
         inst = t.cfg.batch_size / max(now - self._last, 1e-9)  # global pairs/s
         self._rate, self._last = (inst if self._rate is None else 0.9 * self._rate + 0.1 * inst), now
-        lr = t.schedulers[next(iter(t.schedulers))].get_last_lr()[0]
+        # The rates the step trained at: the schedulers' get_last_lr() is already the next step's.
+        first = next(iter(t.lrs.values()))
+        lrs = {"lr": first} if len(t.lrs) == 1 else {f"lr_{k}": v for k, v in t.lrs.items()}
         self.bar.update(1)
-        self.bar.set_postfix(loss=f"{t.stats.get('loss', float('nan')):.4f}", lr=f"{lr:.2e}",
+        self.bar.set_postfix(loss=f"{t.stats.get('loss', float('nan')):.4f}", lr=f"{first:.2e}",
                              pairs_s=f"{self._rate:.1f}")
         if self.log_every and (t.step % self.log_every == 0 or t.step in (1, t.cfg.max_steps)):
             for k, v in t.stats.items():
                 t.writer.add_scalar(f"train/{k}", v, t.step)
             for k, v in t.grad_norms.items():
                 t.writer.add_scalar(f"train/grad_norm_{k}", v, t.step)
-            t.writer.add_scalar("train/lr", lr, t.step)
+            for k, v in lrs.items():
+                t.writer.add_scalar(f"train/{k}", v, t.step)
             t.writer.add_scalar("train/pairs_per_s", self._rate, t.step)
             t.writer.add_scalar("train/skipped_steps", t.skipped_steps, t.step)
 

@@ -277,6 +277,8 @@ class Trainer:
         step: Steps done so far.
         batch: The current step's inputs on the device (for hooks).
         stats: The last step's statistics.
+        lrs: Optimiser name → the learning rate the last step trained at (its schedule
+            has moved on to the next step's rate by the time ``after_step`` runs).
         step_skipped: Whether the last step was undone by the non-finite policy.
         metrics: Validation metrics before (``initial``) and after (``final``) training.
         checkpoint: The newest checkpoint written (``checkpoint_step``: its step).
@@ -319,6 +321,7 @@ class Trainer:
         self.command: str | None = None  # the command line that started the run, when a CLI sets it
         self.batch: dict[str, torch.Tensor] = {}
         self.stats: dict[str, float] = {}
+        self.lrs: dict[str, float] = {}
         self.step_skipped = False
         self.grad_norms: dict[str, float] = {}
         self.metrics: dict[str, dict[str, float]] = {}
@@ -574,6 +577,8 @@ class Trainer:
         for batch in self._loader():
             self.batch = self.to_device(batch)
             self._call("before_step")
+            # The rates this step trains at; after it the schedules move on to the next step's.
+            self.lrs = {name: opt.param_groups[0]["lr"] for name, opt in self.optimizers.items()}
             try:
                 self.stats = self.task.train_step(self.batch, self.optimizers, self.autocast, self._backward,
                                                   self.step)
