@@ -115,6 +115,30 @@ def test_track_cli_several_boxes(clip: dict, tmp_path: Path) -> None:
     assert first[y1 + 15, x1, 2] > 150 and first[y1 + 15, x1, 1] < 100
 
 
+def test_box_files_have_four_decimals_and_the_readers_take_them_and_two(tmp_path: Path) -> None:
+    from siamtrack.cli.track import MultiTrackResult, write_multi_results, write_results
+    from siamtrack.data.readers.common import parse_boxes
+    from siamtrack.eval.got10k_interop import read_toolkit_results
+    from siamtrack.runtime.loop import TrackRun
+
+    boxes = np.array([[10.0, 20.0, 30.0, 40.0], [10.123456, 20.98766, 30.00004, 39.99996]])
+    write_results(TrackRun(boxes, np.array([np.nan, 0.5]), np.zeros(2)), tmp_path)
+    write_multi_results(MultiTrackResult(boxes[:, None], np.array([[np.nan], [0.5]]), np.zeros(2),
+                                         np.ones((2, 1), bool)), tmp_path)
+    for name in ("boxes.txt", "boxes_0.txt"):
+        lines = (tmp_path / name).read_text().splitlines()
+        assert lines == ["10.0000,20.0000,30.0000,40.0000", "10.1235,20.9877,30.0000,40.0000"], name
+    # Files of 2 decimals (siamtrack before 4) and of 4 read alike, with the project's readers.
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "clip.txt").write_text("10.00,20.00,30.00,40.00\n10.12,20.99,30.00,40.00\n")
+    (tmp_path / "new").mkdir()
+    (tmp_path / "boxes.txt").rename(tmp_path / "new" / "clip.txt")
+    seq = type("Seq", (), {"name": "clip", "__len__": lambda self: 2})()
+    for folder, decimals in (("old", 2), ("new", 4)):
+        np.testing.assert_array_equal(parse_boxes(tmp_path / folder / "clip.txt"), boxes.round(decimals))
+        np.testing.assert_array_equal(read_toolkit_results(tmp_path / folder, [seq])["clip"], boxes.round(decimals))
+
+
 def test_track_cli_one_box_in_a_list_keeps_the_single_format(clip: dict, tmp_path: Path) -> None:
     out = tmp_path / "out"
     x, y, w, h = clip["boxes"][0]

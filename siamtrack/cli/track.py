@@ -8,7 +8,7 @@
 With one target (``box=``, or ``boxes=`` holding one box) the bundle's tracker
 runs alone and ``output`` gets:
 
-- ``boxes.txt``: one ``x,y,w,h`` line per frame (frame 0 = the given box), OTB style, ``%.2f``;
+- ``boxes.txt``: one ``x,y,w,h`` line per frame (frame 0 = the given box), OTB style, ``%.4f`` (TraX's precision);
 - ``scores.txt``: one score per frame (frame 0: ``nan``, nothing was searched);
 - ``tracked.mp4``: the frames with the boxes drawn (codec ``mp4v``).
 
@@ -102,9 +102,13 @@ def parse_boxes(boxes) -> np.ndarray:
     return validate_boxes(list(boxes) if not isinstance(boxes, np.ndarray) else boxes)
 
 
+#: Box files: 4 decimals, as TraX sends boxes (the GOT-10k toolkit writes 3), so files compare to 5e-5.
+BOX_FORMAT = "%.4f"
+
+
 def write_results(result: TrackRun, output: Path) -> None:
-    """Write ``boxes.txt`` (``%.2f``, comma-separated) and ``scores.txt`` into ``output``."""
-    np.savetxt(output / "boxes.txt", result.boxes, fmt="%.2f", delimiter=",")
+    """Write ``boxes.txt`` (:data:`BOX_FORMAT`, comma-separated) and ``scores.txt`` into ``output``."""
+    np.savetxt(output / "boxes.txt", result.boxes, fmt=BOX_FORMAT, delimiter=",")
     np.savetxt(output / "scores.txt", result.scores, fmt="%.6f")
 
 
@@ -183,7 +187,7 @@ def track_multi(controller: MultiTargetController, frames: Iterable[np.ndarray],
 def write_multi_results(result: MultiTrackResult, output: Path) -> None:
     """Write ``boxes_<i>.txt``, ``scores_<i>.txt`` and ``tracked_<i>.txt`` per target into ``output``."""
     for i in range(result.boxes.shape[1]):
-        np.savetxt(output / f"boxes_{i}.txt", result.boxes[:, i], fmt="%.2f", delimiter=",")
+        np.savetxt(output / f"boxes_{i}.txt", result.boxes[:, i], fmt=BOX_FORMAT, delimiter=",")
         np.savetxt(output / f"scores_{i}.txt", result.scores[:, i], fmt="%.6f")
         np.savetxt(output / f"tracked_{i}.txt", result.tracked[:, i].astype(int), fmt="%d")
 
