@@ -29,6 +29,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from siamtrack.cli._completion import complete, is_completion
 from siamtrack.cli._hydra import format_groups, require_train_extra, run_hydra
 
 #: Hydra settings for tools that only read configs: no run folder, no .hydra/, no log file (messages on the console).
@@ -58,14 +59,26 @@ def split_args(argv: list[str], own: dict[str, Any], group: str = "cli") -> list
     return [*hydra_args, *(f"+{group}.{k}={v}" for k, v in values.items()), *QUIET_HYDRA]
 
 
-def run_subcommand(commands: dict[str, tuple[Callable, dict[str, Any], str]], prog: str) -> None:
+def run_subcommand(commands: dict[str, tuple[Callable, dict[str, Any], str]], prog: str,
+                   more_commands: tuple[str, ...] = ()) -> None:
     """Dispatch ``prog <what> [key=value ...]`` to ``commands[what]`` as a Hydra app on ``train.yaml``.
+
+    ``prog -sc install=bash`` (zsh, fish) installs shell completion (:mod:`siamtrack.cli._completion`).
 
     Args:
         commands: Name → ``(task(cfg), own keys with defaults, one-line help)``.
         prog: Program name for messages.
+        more_commands: Commands the caller dispatches itself before this (completed by name only).
     """
     argv = sys.argv[1:]
+    if is_completion(argv):
+        def hydra_train(args: list[str]) -> None:
+            sys.argv = [sys.argv[0], *args]
+            run_hydra(lambda cfg: None, "train")  # Hydra answers -sc and exits before any task
+
+        keys = {**{name: list(own) for name, (_, own, _) in commands.items()}, **dict.fromkeys(more_commands, [])}
+        complete(argv, keys, prog, hydra_train)
+        return
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in commands:
         asked = bool(argv) and argv[0] in ("-h", "--help")
         lines = [f"usage: {prog} <command> [key=value ...] [hydra overrides of configs/train.yaml]", "commands:"]
@@ -167,7 +180,7 @@ def main() -> None:
         from siamtrack.cli.weights import asset_main
 
         sys.exit(asset_main("clip", "siamtrack-data", sys.argv[1:]))
-    run_subcommand(COMMANDS, "siamtrack-data")
+    run_subcommand(COMMANDS, "siamtrack-data", more_commands=("fetch", "list"))
 
 
 if __name__ == "__main__":
