@@ -38,6 +38,7 @@ from typing import TYPE_CHECKING, Any, Iterator, Sequence
 
 import torch
 from torch import nn
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
@@ -253,9 +254,12 @@ class EMA(Hook):
 
     After every step that updated the weights, each parameter ``θ`` of the
     network moves its average ``θ̄ ← d · θ̄ + (1 − d) · θ``; buffers (BatchNorm
-    statistics) are copied. The average starts as a copy of the weights the run
-    starts from. It is checkpointed as ``modules["<module>_ema"]`` (so a resumed
-    run continues it exactly), validation and image summaries run on it, and
+    statistics) are copied. The average is torch's
+    :class:`~torch.optim.swa_utils.AveragedModel` with
+    :func:`~torch.optim.swa_utils.get_ema_multi_avg_fn` (a copy of the network
+    whose parameters it lerps); it starts as the weights the run starts from.
+    It is checkpointed as ``modules["<module>_ema"]`` (so a resumed run
+    continues it exactly), validation and image summaries run on it, and
     ``siamtrack-export`` exports it instead of the raw weights.
 
     Args:
@@ -268,14 +272,19 @@ class EMA(Hook):
     def __init__(self, decay: float, module: str = "model"):
         self.decay = check_ema_decay(decay)
         self.module = module
-        #: The average, keyed like the network's ``state_dict`` (``None`` before training starts).
-        self.average: dict[str, torch.Tensor] | None = None
+        #: The averaged copy of the network (``None`` before training starts).
+        self.averaged: AveragedModel | None = None
         self._restored: dict[str, torch.Tensor] | None = None
 
     @property
     def entry(self) -> str:
         """Name of the average in a checkpoint's ``modules``."""
         return f"{self.module}_ema"
+
+    @property
+    def average(self) -> dict[str, torch.Tensor] | None:
+        """The average, keyed like the network's ``state_dict`` (``None`` before training starts)."""
+        return None if self.averaged is None else self.averaged.module.state_dict()
 
     def register(self, trainer: "Trainer") -> None:
         super().register(trainer)
@@ -285,10 +294,11 @@ class EMA(Hook):
 
     def before_train(self) -> None:
         net = self.trainer.modules[self.module]
-        self.average = {k: v.detach().clone() for k, v in net.state_dict().items()}
+        # use_buffers=False: BatchNorm statistics are copied (after_step), not averaged.
+        self.averaged = AveragedModel(net, multi_avg_fn=get_ema_multi_avg_fn(self.decay), use_buffers=False)
+        self.averaged.update_parameters(net)  # the first update copies: the average starts at the weights
         if self._restored is not None:
-            for k, v in self._restored.items():
-                self.average[k].copy_(v)
+            self.averaged.module.load_state_dict(self._restored)
             self._restored = None
 
     @torch.no_grad()
@@ -296,16 +306,13 @@ class EMA(Hook):
         if self.trainer.step_skipped:
             return  # a skipped step changed nothing, so the average stays too
         net = self.trainer.modules[self.module]
-        params = dict(net.named_parameters())
-        for name, value in net.state_dict().items():
-            if name in params:
-                self.average[name].lerp_(value, 1.0 - self.decay)
-            else:
-                self.average[name].copy_(value)
+        self.averaged.update_parameters(net)
+        for averaged, current in zip(self.averaged.module.buffers(), net.buffers()):
+            averaged.copy_(current)
 
     def save_state(self, payload: dict[str, Any]) -> None:
-        if self.average is not None:
-            payload["modules"][self.entry] = dict(self.average)
+        if self.averaged is not None:
+            payload["modules"][self.entry] = self.average
 
     def load_state(self, payload: dict[str, Any]) -> None:
         self._restored = payload["modules"].get(self.entry)
