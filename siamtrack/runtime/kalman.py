@@ -11,12 +11,17 @@ with the process noise ``w`` from the discrete white-noise-acceleration model
 velocity noise are correlated) and isotropic measurement noise ``v`` of
 variance ``measurement_noise``.
 
+The predict and correct equations are OpenCV's :class:`cv2.KalmanFilter`
+(float64; cv2 is a runtime dependency anyway); this class builds the model,
+checks its inputs, and adds per-measurement noise and Mahalanobis gating.
+
 Shared by the classical detectors (:mod:`siamtrack.runtime.classical`) and the
 multi-target controller; it must never import torch.
 """
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 __all__ = ["ConstantVelocityKalman"]
@@ -57,23 +62,54 @@ class ConstantVelocityKalman:
         self.measurement_noise = float(measurement_noise)
         self.dt = float(dt)
         self.initial_velocity_var = float(initial_velocity_var)
+        self._filter = cv2.KalmanFilter(4, 2, 0, cv2.CV_64F)
         one = np.array([[1.0, self.dt], [0.0, 1.0]])
-        self.F = np.kron(np.eye(2), one)  # [4, 4]
+        self._filter.transitionMatrix = np.kron(np.eye(2), one)  # [4, 4]
         # Discrete white-noise acceleration: G = [dt²/2, dt]ᵀ, Q = q · G Gᵀ per axis.
         g = np.array([[0.5 * self.dt ** 2], [self.dt]])
-        self.Q = np.kron(np.eye(2), self.process_noise * (g @ g.T))  # [4, 4]
-        self.H = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])  # [2, 4]
-        self.R = self.measurement_noise * np.eye(2)  # [2, 2]
-        self.x: np.ndarray | None = None  # [4] state
-        self.P: np.ndarray | None = None  # [4, 4] covariance
+        self._filter.processNoiseCov = np.kron(np.eye(2), self.process_noise * (g @ g.T))  # [4, 4]
+        self._filter.measurementMatrix = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]])  # [2, 4]
+        self._filter.measurementNoiseCov = self.measurement_noise * np.eye(2)  # [2, 2]
+        self._initialized = False
+
+    # The model and the estimate, as OpenCV holds them (float64 arrays).
+    @property
+    def F(self) -> np.ndarray:
+        """``[4, 4]`` transition matrix."""
+        return self._filter.transitionMatrix
+
+    @property
+    def Q(self) -> np.ndarray:
+        """``[4, 4]`` process noise covariance."""
+        return self._filter.processNoiseCov
+
+    @property
+    def H(self) -> np.ndarray:
+        """``[2, 4]`` measurement matrix."""
+        return self._filter.measurementMatrix
+
+    @property
+    def R(self) -> np.ndarray:
+        """``[2, 2]`` measurement noise covariance of the filter (not of a one-off :meth:`update`)."""
+        return self._filter.measurementNoiseCov
+
+    @property
+    def x(self) -> np.ndarray | None:
+        """``[4]`` state ``[x, vx, y, vy]``; ``None`` before :meth:`init`."""
+        return self._filter.statePost.reshape(4) if self._initialized else None
+
+    @property
+    def P(self) -> np.ndarray | None:
+        """``[4, 4]`` state covariance; ``None`` before :meth:`init`."""
+        return self._filter.errorCovPost if self._initialized else None
 
     @property
     def initialized(self) -> bool:
         """Whether :meth:`init` has been called."""
-        return self.x is not None
+        return self._initialized
 
     def _require(self) -> None:
-        if self.x is None:
+        if not self._initialized:
             raise RuntimeError("ConstantVelocityKalman used before init(xy)")
 
     def init(self, xy) -> None:
@@ -83,26 +119,23 @@ class ConstantVelocityKalman:
         ``initial_velocity_var`` (unknown until a second measurement).
         """
         x, y = _as_xy(xy, "init position")
-        self.x = np.array([x, 0.0, y, 0.0])
-        self.P = np.diag([self.measurement_noise, self.initial_velocity_var,
-                          self.measurement_noise, self.initial_velocity_var])
+        self._filter.statePost = np.array([[x], [0.0], [y], [0.0]])
+        self._filter.errorCovPost = np.diag([self.measurement_noise, self.initial_velocity_var,
+                                             self.measurement_noise, self.initial_velocity_var])
+        self._initialized = True
 
     def predict(self) -> np.ndarray:
-        """Advance one step of ``dt``.
+        """Advance one step of ``dt`` (OpenCV's predict also makes the prediction the current estimate).
 
         Returns:
             ``[2]`` predicted position ``(x, y)``.
         """
         self._require()
-        self.x = self.F @ self.x
-        self.P = self.F @ self.P @ self.F.T + self.Q
+        self._filter.predict()
         return self.position
 
     def update(self, xy, measurement_noise: float | None = None) -> np.ndarray:
         """Fuse a position measurement ``xy`` ``(x, y)`` (call after :meth:`predict`).
-
-        Uses the Joseph form of the covariance update, which stays symmetric
-        positive semi-definite under rounding.
 
         Args:
             xy: Measured position.
@@ -114,19 +147,18 @@ class ConstantVelocityKalman:
             ``[2]`` corrected position ``(x, y)``.
         """
         self._require()
-        z = _as_xy(xy, "measurement")
+        z = _as_xy(xy, "measurement").reshape(2, 1)
         if measurement_noise is None:
-            r = self.R
+            self._filter.correct(z)
         elif np.isfinite(measurement_noise) and measurement_noise > 0:
-            r = float(measurement_noise) * np.eye(2)
+            own = self.R.copy()
+            self._filter.measurementNoiseCov = float(measurement_noise) * np.eye(2)
+            try:
+                self._filter.correct(z)
+            finally:
+                self._filter.measurementNoiseCov = own
         else:
             raise ValueError(f"measurement_noise must be a positive finite number, got {measurement_noise!r}")
-        innovation = z - self.H @ self.x  # [2]
-        s = self.H @ self.P @ self.H.T + r  # [2, 2]
-        k = np.linalg.solve(s, self.H @ self.P).T  # [4, 2] = P Hᵀ S⁻¹ (S and P symmetric)
-        self.x = self.x + k @ innovation
-        i_kh = np.eye(4) - k @ self.H
-        self.P = i_kh @ self.P @ i_kh.T + k @ r @ k.T
         return self.position
 
     def innovation_covariance(self) -> np.ndarray:
@@ -144,10 +176,10 @@ class ConstantVelocityKalman:
     def position(self) -> np.ndarray:
         """``[2]`` current position estimate ``(x, y)`` (a copy)."""
         self._require()
-        return self.x[[0, 2]].copy()
+        return self.x[[0, 2]]
 
     @property
     def velocity(self) -> np.ndarray:
         """``[2]`` current velocity estimate ``(vx, vy)`` per ``dt`` (a copy)."""
         self._require()
-        return self.x[[1, 3]].copy()
+        return self.x[[1, 3]]
