@@ -162,6 +162,17 @@ def test_paired_bootstrap_matches_a_slow_resampling_loop():
     assert out["low"] <= out["mean"] <= out["high"]
 
 
+def test_paired_bootstrap_is_scipys_paired_percentile_bootstrap():
+    # Kept hand-written (docs/design.md: scipy is not in the torch-free install); same draws, same interval.
+    stats = pytest.importorskip("scipy.stats")
+    rng = np.random.default_rng(0)
+    a, b = rng.uniform(0.3, 0.9, 12), rng.uniform(0.3, 0.9, 12)
+    out = paired_bootstrap(a, b, boot=2000, seed=5)
+    ref = stats.bootstrap((a, b), lambda x, y, axis=-1: np.mean(x - y, axis=axis), paired=True, vectorized=True,
+                          n_resamples=2000, method="percentile", confidence_level=0.95, rng=np.random.default_rng(5))
+    assert (out["low"], out["high"]) == pytest.approx(tuple(ref.confidence_interval), rel=1e-12)
+
+
 def test_paired_bootstrap_of_a_constant_difference_has_no_width():
     out = paired_bootstrap(np.full(7, 0.5), np.full(7, 0.25))
     assert out["mean"] == out["low"] == out["high"] == pytest.approx(0.25)
