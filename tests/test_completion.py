@@ -7,6 +7,7 @@ import sys
 
 import pytest
 
+from conftest import ROOT
 from test_cli_help import SCRIPTS
 
 #: Apps that are not Hydra apps and have no completion (docs/install.md says so).
@@ -42,8 +43,7 @@ def test_every_app_installs_shell_completion(name, shell, monkeypatch, capsys):
     ("siamtrack-data preview ro", ["rows="]),
     ("siamtrack-data preview rows=3 mod", ["model.", "model="]),  # own keys set before do not confuse Hydra
     ("siamtrack-bench runtime thr", ["threads="]),
-    ("siamtrack-bench train model=", [f"model={m}" for m in ("alto", "ensemble", "fusion", "siamfc",
-                                                              "siamresnet22", "siamrpn")]),
+    ("siamtrack-bench train model=", sorted(f"model={p.stem}" for p in (ROOT / "configs" / "model").glob("*.yaml"))),
     ("siamtrack-bench nope ", []),
 ])
 def test_subcommand_apps_complete_the_command_its_keys_and_the_train_config(line, expected, monkeypatch, capsys):

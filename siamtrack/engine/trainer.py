@@ -577,7 +577,8 @@ class Trainer:
         for batch in self._loader():
             self.batch = self.to_device(batch)
             self._call("before_step")
-            # The rates this step trains at; after it the schedules move on to the next step's.
+            # The rates this step trains at (group 0: the optimiser's own rate; an lr_factor group scales
+            # it); after the step the schedules move on to the next step's.
             self.lrs = {name: opt.param_groups[0]["lr"] for name, opt in self.optimizers.items()}
             try:
                 self.stats = self.task.train_step(self.batch, self.optimizers, self.autocast, self._backward,
