@@ -5,9 +5,10 @@
     for hook in hooks: hook.before_train()          # in priority order
     for batch in loader:
         for hook in hooks: hook.before_step()
+        trainer.lrs = each optimiser's current rate  # the rate this step trains at
         stats = task.train_step(...)                 # NonFiniteLossError: hook.on_nonfinite(error)
-        schedules step; trainer.step += 1
-        for hook in hooks: hook.after_step()
+        schedules step; trainer.step += 1            # the optimisers now hold the next step's rate
+        for hook in hooks: hook.after_step()         # trainer.step == 1 after the first step
     for hook in reversed(hooks): hook.after_train()  # also after an error, for the hooks whose
                                                      # before_train ran (set-up is undone in reverse)
 
@@ -37,6 +38,7 @@ from typing import TYPE_CHECKING, Any, Iterator, Sequence
 
 import torch
 from torch import nn
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
@@ -44,6 +46,7 @@ from siamtrack.engine.distributed import max_parameter_divergence
 from siamtrack.engine.run_lock import acquire_run_lock, release_run_lock, remove_stale_temporaries
 from siamtrack.engine.settings import ConfigError, check_choice, check_int, check_number
 from siamtrack.engine.tasks.base import NonFiniteLossError
+from siamtrack.torchvision_loader import TorchvisionUnavailable, load_torchvision
 
 if TYPE_CHECKING:
     from siamtrack.engine.trainer import Trainer, TrainerConfig
@@ -111,7 +114,13 @@ class Hook:
         return None
 
     def after_step(self) -> None:
-        """After each step; ``trainer.step`` counts it, ``trainer.stats`` holds its statistics."""
+        """After each step, which ``trainer.step`` already counts: 1 after the first step, ``max_steps`` after the last.
+
+        ``trainer.stats`` holds the step's statistics and ``trainer.lrs`` the learning rate it trained
+        at, per optimiser. The schedules have already stepped, so an optimiser's ``param_groups`` (and
+        its scheduler's ``get_last_lr()``) hold the *next* step's rate; in :meth:`before_step`,
+        ``trainer.step`` is the number of steps done before this one (0 for the first).
+        """
 
     def after_train(self) -> None:
         """After the loop, also when it failed (``trainer.completed`` is then ``False``)."""
@@ -245,9 +254,12 @@ class EMA(Hook):
 
     After every step that updated the weights, each parameter ``θ`` of the
     network moves its average ``θ̄ ← d · θ̄ + (1 − d) · θ``; buffers (BatchNorm
-    statistics) are copied. The average starts as a copy of the weights the run
-    starts from. It is checkpointed as ``modules["<module>_ema"]`` (so a resumed
-    run continues it exactly), validation and image summaries run on it, and
+    statistics) are copied. The average is torch's
+    :class:`~torch.optim.swa_utils.AveragedModel` with
+    :func:`~torch.optim.swa_utils.get_ema_multi_avg_fn` (a copy of the network
+    whose parameters it lerps); it starts as the weights the run starts from.
+    It is checkpointed as ``modules["<module>_ema"]`` (so a resumed run
+    continues it exactly), validation and image summaries run on it, and
     ``siamtrack-export`` exports it instead of the raw weights.
 
     Args:
@@ -260,14 +272,19 @@ class EMA(Hook):
     def __init__(self, decay: float, module: str = "model"):
         self.decay = check_ema_decay(decay)
         self.module = module
-        #: The average, keyed like the network's ``state_dict`` (``None`` before training starts).
-        self.average: dict[str, torch.Tensor] | None = None
+        #: The averaged copy of the network (``None`` before training starts).
+        self.averaged: AveragedModel | None = None
         self._restored: dict[str, torch.Tensor] | None = None
 
     @property
     def entry(self) -> str:
         """Name of the average in a checkpoint's ``modules``."""
         return f"{self.module}_ema"
+
+    @property
+    def average(self) -> dict[str, torch.Tensor] | None:
+        """The average, keyed like the network's ``state_dict`` (``None`` before training starts)."""
+        return None if self.averaged is None else self.averaged.module.state_dict()
 
     def register(self, trainer: "Trainer") -> None:
         super().register(trainer)
@@ -277,10 +294,11 @@ class EMA(Hook):
 
     def before_train(self) -> None:
         net = self.trainer.modules[self.module]
-        self.average = {k: v.detach().clone() for k, v in net.state_dict().items()}
+        # use_buffers=False: BatchNorm statistics are copied (after_step), not averaged.
+        self.averaged = AveragedModel(net, multi_avg_fn=get_ema_multi_avg_fn(self.decay), use_buffers=False)
+        self.averaged.update_parameters(net)  # the first update copies: the average starts at the weights
         if self._restored is not None:
-            for k, v in self._restored.items():
-                self.average[k].copy_(v)
+            self.averaged.module.load_state_dict(self._restored)
             self._restored = None
 
     @torch.no_grad()
@@ -288,16 +306,13 @@ class EMA(Hook):
         if self.trainer.step_skipped:
             return  # a skipped step changed nothing, so the average stays too
         net = self.trainer.modules[self.module]
-        params = dict(net.named_parameters())
-        for name, value in net.state_dict().items():
-            if name in params:
-                self.average[name].lerp_(value, 1.0 - self.decay)
-            else:
-                self.average[name].copy_(value)
+        self.averaged.update_parameters(net)
+        for averaged, current in zip(self.averaged.module.buffers(), net.buffers()):
+            averaged.copy_(current)
 
     def save_state(self, payload: dict[str, Any]) -> None:
-        if self.average is not None:
-            payload["modules"][self.entry] = dict(self.average)
+        if self.averaged is not None:
+            payload["modules"][self.entry] = self.average
 
     def load_state(self, payload: dict[str, Any]) -> None:
         self._restored = payload["modules"].get(self.entry)
@@ -324,8 +339,10 @@ class TrainLogger(Hook):
     While the bar is shown, console log messages are written through it (``tqdm.write``), so a
     message line never breaks the bar; log files are unaffected.
 
-    Scalars: ``train/<stat>`` of the task, ``train/grad_norm_<optimiser>``,
-    ``train/lr``, ``train/pairs_per_s`` (global pairs, smoothed) and ``train/skipped_steps``.
+    Scalars: ``train/<stat>`` of the task, ``train/grad_norm_<optimiser>``, the learning rate each
+    logged step trained at (``train/lr``; with several optimisers, as ALTO and the ensemble have,
+    ``train/lr_<optimiser>`` for each), ``train/pairs_per_s`` (global pairs, smoothed) and
+    ``train/skipped_steps``. The bar shows the first optimiser's rate.
     """
 
     priority = LOGGING
@@ -351,16 +368,19 @@ class TrainLogger(Hook):
         now = time.perf_counter()
         inst = t.cfg.batch_size / max(now - self._last, 1e-9)  # global pairs/s
         self._rate, self._last = (inst if self._rate is None else 0.9 * self._rate + 0.1 * inst), now
-        lr = t.schedulers[next(iter(t.schedulers))].get_last_lr()[0]
+        # The rates the step trained at: the schedulers' get_last_lr() is already the next step's.
+        first = next(iter(t.lrs.values()))
+        lrs = {"lr": first} if len(t.lrs) == 1 else {f"lr_{k}": v for k, v in t.lrs.items()}
         self.bar.update(1)
-        self.bar.set_postfix(loss=f"{t.stats.get('loss', float('nan')):.4f}", lr=f"{lr:.2e}",
+        self.bar.set_postfix(loss=f"{t.stats.get('loss', float('nan')):.4f}", lr=f"{first:.2e}",
                              pairs_s=f"{self._rate:.1f}")
         if self.log_every and (t.step % self.log_every == 0 or t.step in (1, t.cfg.max_steps)):
             for k, v in t.stats.items():
                 t.writer.add_scalar(f"train/{k}", v, t.step)
             for k, v in t.grad_norms.items():
                 t.writer.add_scalar(f"train/grad_norm_{k}", v, t.step)
-            t.writer.add_scalar("train/lr", lr, t.step)
+            for k, v in lrs.items():
+                t.writer.add_scalar(f"train/{k}", v, t.step)
             t.writer.add_scalar("train/pairs_per_s", self._rate, t.step)
             t.writer.add_scalar("train/skipped_steps", t.skipped_steps, t.step)
 
@@ -442,6 +462,15 @@ class ImageSummaries(Hook):
 
     def __init__(self, images_every: int = 500):
         self.images_every = images_every
+
+    def register(self, trainer: "Trainer") -> None:
+        super().register(trainer)
+        if self.images_every and trainer.dist.is_main:
+            # The grids draw boxes with torchvision: a torchvision that cannot load fails now, not at step 500.
+            try:
+                load_torchvision(f"trainer.images_every={self.images_every} (boxes drawn into TensorBoard images)")
+            except TorchvisionUnavailable as exc:
+                raise ConfigError(f"{exc}; or set trainer.images_every=0") from exc
 
     def after_step(self) -> None:
         if self.images_every and self.trainer.step % self.images_every == 0:
