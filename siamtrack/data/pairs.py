@@ -233,7 +233,7 @@ class TrackingPairs(Dataset):
         cfg = self.config
         report = LoadReport()
         if sequences is None:
-            reader = reader_of(layout, "sequences")
+            reader = reader_of(layout, "sequences", training=True)
             sequences = reader(root, split=split, report=report, **{k: getattr(cfg, k) for k in reader.options
                                                                    if hasattr(cfg, k)})
         else:
@@ -348,7 +348,7 @@ class StillPairs(Dataset):
         cfg = self.config
         report = LoadReport()
         if images is None:
-            reader = reader_of(source, "images")
+            reader = reader_of(source, "images", training=True)
             images = reader(root, report=report, **({"annotations": annotations} if annotations else {}))
         else:
             report.sequences, report.frames = len(images), len(images.image_paths)

@@ -69,6 +69,8 @@ class Reader:
         protocols: Evaluation protocols a benchmark of this reader implies (``got10k``: ``got10k``).
         describe: ``describe(sequences, root, **options) -> dict``, what the data was made from,
             recorded in ``results.json`` under the reader's name (``photos``: the photos' digests).
+        evaluation_only: Never trained on (``realvideo``): the training samplers refuse it by name,
+            so the footage that judges the recipes cannot leak into them.
     """
 
     name: str
@@ -81,6 +83,7 @@ class Reader:
     options: tuple[str, ...] = ()
     protocols: tuple[str, ...] = ()
     describe: Callable[..., dict] | None = field(default=None, compare=False)
+    evaluation_only: bool = False
 
     @property
     def summary(self) -> str:
@@ -179,13 +182,23 @@ def register_reader(name: str, **spec: Any) -> Callable[[Callable], Callable]:
     return decorate
 
 
-def reader_of(name: str, kind: Literal["sequences", "images"]) -> Reader:
+def reader_of(name: str, kind: Literal["sequences", "images"], training: bool = False) -> Reader:
     """``READERS[name]``, checked to be of ``kind``: tracks for TrackingPairs and evaluation, boxes for StillPairs.
 
+    Args:
+        name: Registry name.
+        kind: What the caller reads.
+        training: The caller samples training pairs: an :attr:`Reader.evaluation_only` reader is refused.
+
     Raises:
-        ValueError: for an unknown name, or a reader of the other kind (saying what it is for).
+        ValueError: for an unknown name, a reader of the other kind (saying what it is for), or an
+            evaluation-only reader asked for by a training sampler.
     """
     reader = READERS[name]
+    if training and reader.evaluation_only:
+        raise ValueError(f"dataset {name!r} is for evaluation only and is never trained on (it chooses and "
+                         f"judges recipes: `siamtrack-eval benchmark={name}`); train on another dataset "
+                         f"(data=got10k, data=images, ...)")
     if reader.kind != kind:
         if reader.kind == "images":
             raise ValueError(f"dataset {name!r} holds still images, not sequences: it trains through StillPairs "

@@ -51,15 +51,18 @@ def read_frame(path: str | Path) -> np.ndarray:
 class Sequence:
     """A clip of frames and one ``(x, y, w, h)`` ground-truth box per frame.
 
-    Frames live either in memory (``frames``, synthetic clips) or on disk
-    (``frame_paths``, real datasets); :meth:`frame` hides the difference.
+    Frames live either in memory or a video file (``frames``: a list, e.g. synthetic
+    clips, or a list-like :class:`~siamtrack.data.video.VideoFrames` decoding on
+    demand) or in image files (``frame_paths``, real datasets); :meth:`frame` hides
+    the difference.
 
     Attributes:
         name: Sequence name, unique within a benchmark.
         boxes: ``[T, 4]`` float64 ground truth; a row of NaN marks a frame
             where the target is absent or unannotated.
         attributes: Tags such as ``"scale_variation"`` or ``"occlusion"``.
-        frames: ``T`` arrays ``[H, W, 3]`` uint8 BGR, or ``None``.
+        frames: ``T`` arrays ``[H, W, 3]`` uint8 BGR (a list, or list-like: ``len``,
+            indexing, slicing), or ``None``.
         frame_paths: ``T`` image paths, or ``None``.
         meta: Where the clip came from, as plain JSON-ready data (e.g. the
             photos a photo-benchmark clip was cut from); empty by default.
