@@ -5,6 +5,8 @@
 #   siamtrack-eval bundle=exported/demo benchmark=got10k root=/data/GOT-10k split=val   (+ AO, SR0.50, SR0.75)
 #   siamtrack-eval bundle=exported/demo benchmark=lasot root=/data/LaSOTBenchmark      (split=test; or vot, vid)
 #   siamtrack-eval bundle=exported/demo benchmark=photos baselines=[ncc,mil]   (clips cut from real photos)
+#   siamtrack-eval bundle=exported/demo benchmark=realvideo split=val baselines=[ncc,mil]   (real footage; split=eval
+#       reports once; clips: siamtrack-data fetch realvideo)
 # Sweep tracker hyper-parameters without re-exporting (Hydra multirun; summary after the last job):
 #   siamtrack-eval -m bundle=exported/demo baselines=[] tracker.window_influence=0.1,0.3 sweep.metric=auc
 defaults:
@@ -28,14 +30,16 @@ tracker:
                            # the key: add tracker_allow_new=true)
 tracker_allow_new: false
 
-benchmark: synthetic   # any sequence reader of siamtrack.data.registry.READERS: synthetic | photos | otb | vot
-                       # | got10k | vid | lasot (the datasets training reads; a new one: siamtrack/data/readers/)
+benchmark: synthetic   # any sequence reader of siamtrack.data.registry.READERS: synthetic | photos | realvideo
+                       # | otb | vot | got10k | vid | lasot (a new one: siamtrack/data/readers/); realvideo is
+                       # real footage, evaluation only (split=val chooses settings, split=eval reports once)
 root: null             # the benchmark's folder: otb: <name>/img/*.jpg + <name>/groundtruth_rect.txt;
                        # vot: <name>/color/*.jpg + groundtruth.txt; got10k: <split>/<seq>/00000001.jpg ... +
                        # groundtruth.txt, cover.label; lasot: <class>/<seq>/img/ + groundtruth.txt + flag files;
                        # vid: Annotations/VID/ + Data/VID/; photos: a folder of photos instead of photo_split
-split: null            # got10k, vid (val | train), lasot (test | train); null: the benchmark's evaluation split
-                       # (got10k, vid: val; lasot: test); got10k's test split has no ground truth
+split: null            # got10k, vid (val | train), lasot (test | train), realvideo (val | eval); null: the
+                       # benchmark's evaluation split (got10k, vid, realvideo: val; lasot: test); got10k's test
+                       # split has no ground truth
 attributes: null       # optional per-sequence tags file ("name tag tag" lines or JSON {name: [tags]})
 photo_split: eval      # photos: scikit-image's photos of this split (eval: never trained on | val | train)
 seed: 0                # synthetic, photos: generator seed
@@ -44,8 +48,10 @@ length: 100            # synthetic, photos: frames per clip
 
 baselines: [ncc]       # ncc (template matching), static (stays at the initial box), and OpenCV trackers
                        # of this build that need no model (mil; kcf/csrt/... with opencv-contrib);
-                       # "opencv" = every available one
+                       # "opencv" = every available one; nanotrack (needs nanotrack_dir)
 ncc_search_factor: 2.0 # ncc search window side relative to the target side
+nanotrack_dir: null    # nanotrack (OpenCV's TrackerNano, NanoTrack v2): folder holding its backbone.onnx and
+                       # head.onnx (not shipped; a peer to measure against)
 
 protocols: [ope, vot]  # ope (one pass) always runs; vot adds the supervised reset-based protocol; got10k adds
                        # ExperimentGOT10k's AO / SR0.50 / SR0.75 from the one-pass boxes (on by itself for

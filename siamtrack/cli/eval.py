@@ -15,12 +15,14 @@ Examples::
     siamtrack-eval bundle=exported/demo benchmark=lasot root=/data/LaSOTBenchmark        (split=test)
     siamtrack-eval bundle=exported/demo benchmark=vot root=/data/vot2018 protocols=[ope,vot]
     siamtrack-eval bundle=exported/demo benchmark=photos baselines=[ncc,mil]   (photo_split=eval: 24 clips)
+    siamtrack-eval bundle=exported/demo benchmark=realvideo split=val baselines=[ncc,mil,nanotrack] \\
+        nanotrack_dir=<folder with NanoTrack v2's backbone.onnx, head.onnx>   (real clips: siamtrack-data fetch realvideo)
     siamtrack-eval -m bundle=exported/demo baselines=[] tracker.window_influence=0.1,0.3 \\
         tracker.scale_lr=0.4,0.6 sweep.metric=eao
 
 ``benchmark`` is any sequence reader of :data:`siamtrack.data.registry.READERS`
-(``synthetic``, ``photos``, ``otb``, ``vot``, ``got10k``, ``vid``, ``lasot`` and
-whatever is registered): the datasets training reads are the benchmarks here.
+(``synthetic``, ``photos``, ``realvideo``, ``otb``, ``vot``, ``got10k``, ``vid``, ``lasot``
+and whatever is registered): the datasets training reads are the benchmarks here.
 
 With ``-m`` (Hydra multirun) each job writes its results into its own
 ``<sweep dir>/<job>/`` and, after the last job,
@@ -46,7 +48,8 @@ from siamtrack.cli._hydra import run_hydra
 from siamtrack.data.readers import LoadReport, apply_attributes, load_attributes
 from siamtrack.data.registry import Reader, reader_of
 from siamtrack.data.sequence import Sequence
-from siamtrack.eval.baselines import BASELINES, TemplateMatchingTracker, available_opencv_trackers, make_baseline
+from siamtrack.eval.baselines import (BASELINES, NanoTrackTracker, TemplateMatchingTracker, available_opencv_trackers,
+                                     make_baseline)
 from siamtrack.eval.detection import DetectionSettings
 from siamtrack.eval.report import print_table, save_csv, save_json, save_plots
 from siamtrack.eval.runner import Tracker, check_workers, evaluate_trackers
@@ -125,6 +128,10 @@ def _baseline_names(cfg: DictConfig) -> list[str]:
 def _baseline_factory(name: str, cfg: DictConfig) -> Callable[[], Tracker]:
     if BASELINES.get(name) is TemplateMatchingTracker:
         return functools.partial(make_baseline, name, search_factor=float(cfg.ncc_search_factor))
+    if BASELINES.get(name) is NanoTrackTracker:
+        model_dir = cfg.get("nanotrack_dir")
+        make_baseline(name, model_dir=model_dir)  # fail now on an unset or incomplete folder
+        return functools.partial(make_baseline, name, model_dir=model_dir)
     make_baseline(name)  # fail now, before any tracking, on an unknown or unavailable name
     return functools.partial(make_baseline, name)
 

@@ -14,8 +14,12 @@ All follow the tracker protocol of :mod:`siamtrack.runtime`:
   CSRT / MOSSE / Boosting / MedianFlow / TLD where the installed OpenCV build
   has them, e.g. ``opencv-contrib``): names ``mil``, ``kcf``, ``csrt`` ...;
   :func:`available_opencv_trackers` tells which ones this build offers.
-  DaSiamRPN, Nano, Vit and GOTURN are left out on purpose: they need model
-  files that would have to be downloaded.
+  DaSiamRPN, Vit and GOTURN are left out on purpose: they need model files
+  that would have to be downloaded;
+* ``nanotrack``: OpenCV's ``TrackerNano`` (NanoTrack v2, trained on real video:
+  GOT-10k, LaSOT, COCO, ...) with its two ONNX files from a folder the caller
+  names (``siamtrack-eval nanotrack_dir=<folder>``; siamtrack ships and downloads
+  neither). A peer to measure against, never a training signal.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import functools
+from pathlib import Path
 from typing import Callable
 
 import cv2
@@ -36,7 +41,7 @@ from siamtrack.runtime.classical._image import to_gray as _to_gray
 from siamtrack.runtime.classical.feature_fusion import FeatureFusionDetector
 from siamtrack.runtime.classical.kernel_hog import KernelHOGTracker
 
-__all__ = ["StaticTracker", "TemplateMatchingTracker", "OpenCVTracker", "OPENCV_TRACKERS",
+__all__ = ["StaticTracker", "TemplateMatchingTracker", "OpenCVTracker", "NanoTrackTracker", "OPENCV_TRACKERS",
            "available_opencv_trackers", "available_baselines", "BASELINES", "make_baseline"]
 
 
@@ -261,6 +266,56 @@ class OpenCVTracker:
         return self._box.copy(), 0.0
 
 
+class NanoTrackTracker(OpenCVTracker):
+    """OpenCV's ``TrackerNano`` (NanoTrack v2) behind the siamtrack protocol.
+
+    Boxes are rounded as for :class:`OpenCVTracker`; the score is NanoTrack's own
+    tracking score (``getTrackingScore``), 0 when OpenCV reports a loss (the last
+    box is kept then).
+
+    Args:
+        model_dir: Folder holding ``backbone.onnx`` and ``head.onnx`` (NanoTrack v2's
+            ``nanotrack_backbone_sim.onnx`` and ``nanotrack_head_sim.onnx``, renamed).
+        seed: Seed of OpenCV's random sources at every ``init`` (NanoTrack draws none; kept for symmetry).
+
+    Raises:
+        ValueError: if ``model_dir`` is unset or lacks a file (naming the option and the file), or this
+            OpenCV build has no ``TrackerNano``.
+    """
+
+    #: The model files ``model_dir`` must hold: TrackerNano parameter -> file name.
+    FILES = {"backbone": "backbone.onnx", "neckhead": "head.onnx"}
+
+    def __init__(self, model_dir: str | Path | None = None, seed: int = 0) -> None:
+        if not model_dir:
+            raise ValueError("baseline nanotrack needs NanoTrack v2's ONNX files: give nanotrack_dir=<folder holding "
+                             "backbone.onnx and head.onnx> (siamtrack-eval option nanotrack_dir)")
+        folder = Path(model_dir).expanduser()
+        missing = [name for name in self.FILES.values() if not (folder / name).is_file()]
+        if missing:
+            raise ValueError(f"nanotrack_dir={folder}: no {', '.join(missing)} there (the folder must hold "
+                             f"NanoTrack v2's {' and '.join(self.FILES.values())})")
+        if not hasattr(cv2, "TrackerNano_create"):
+            raise ValueError(f"OpenCV {cv2.__version__} has no TrackerNano (it needs OpenCV >= 4.7)")
+        params = cv2.TrackerNano_Params()
+        for key, name in self.FILES.items():
+            setattr(params, key, str(folder / name))
+        self._create = functools.partial(cv2.TrackerNano_create, params)
+        self.name, self.seed = "nanotrack", int(seed)
+        self.model_dir = folder
+        self._tracker = None
+        self._box = None
+
+    def update(self, frame: np.ndarray) -> tuple[np.ndarray, float]:
+        """Track into ``frame``.
+
+        Returns:
+            ``([4] float64 xywh, score)``: NanoTrack's score, or 0.0 when lost (last box kept).
+        """
+        box, found = super().update(frame)
+        return box, float(self._tracker.getTrackingScore()) if found else 0.0
+
+
 #: Baselines by the names the eval CLI accepts (OpenCV ones whether or not this build has them;
 #: :func:`available_baselines` filters).
 BASELINES: dict[str, Callable[..., object]] = {
@@ -269,6 +324,7 @@ BASELINES: dict[str, Callable[..., object]] = {
     "kernel_hog": KernelHOGTracker,
     "feature_fusion": FeatureFusionDetector,
     **{name: functools.partial(OpenCVTracker, name) for name in OPENCV_TRACKERS},
+    "nanotrack": NanoTrackTracker,
 }
 
 
@@ -277,9 +333,11 @@ _OWN_BASELINES = ("ncc", "static", "kernel_hog", "feature_fusion")
 
 
 def available_baselines() -> list[str]:
-    """Baseline names usable with this OpenCV build: ours (``ncc``, ``static``, ``kernel_hog``, ...) and the
-    available OpenCV ones."""
-    return [*_OWN_BASELINES, *available_opencv_trackers()]
+    """Baseline names usable with this OpenCV build: ours (``ncc``, ``static``, ``kernel_hog``, ...), the
+    available model-free OpenCV ones, and ``nanotrack`` where OpenCV has TrackerNano (it also needs its model
+    folder)."""
+    nano = ["nanotrack"] if hasattr(cv2, "TrackerNano_create") else []
+    return [*_OWN_BASELINES, *available_opencv_trackers(), *nano]
 
 
 def make_baseline(name: str, **kwargs) -> object:
