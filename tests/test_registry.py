@@ -15,7 +15,8 @@ from tiny_datasets import write_got10k
 def test_the_built_in_readers_and_their_kinds():
     kinds = {name: reader.kind for name, reader in READERS.items()}
     assert kinds == {"coco": "images", "got10k": "sequences", "lasot": "sequences", "otb": "sequences",
-                     "photos": "sequences", "synthetic": "sequences", "vid": "sequences", "vot": "sequences"}
+                     "photos": "sequences", "realvideo": "sequences", "synthetic": "sequences", "vid": "sequences",
+                     "vot": "sequences"}
     assert READERS["got10k"].eval_split == "val" and READERS["lasot"].eval_split == "test"
     assert READERS["got10k"].protocols == ("got10k",) and READERS["got10k"].options == ("min_cover",)
     assert READERS["synthetic"].root == "none" and READERS["photos"].root == "optional"
