@@ -248,3 +248,12 @@ def test_eval_package_does_not_import_torch():
             "assert not bad, bad")
     proc = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_mil_starts_on_a_box_as_tall_as_the_frame():
+    # Real close-ups are cut by both frame edges; OpenCV's MIL found no positive sample there and asserted.
+    frame = np.random.default_rng(0).integers(0, 255, (72, 160, 3), dtype=np.uint8)
+    tracker = make_baseline("mil")
+    tracker.init(frame, (40, 0, 50, 72))
+    box, _ = tracker.update(frame)
+    assert box.shape == (4,) and np.isfinite(box).all()

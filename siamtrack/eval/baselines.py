@@ -246,6 +246,9 @@ class OpenCVTracker:
         self._box = validate_box(box, "init box")
         x, y = int(round(self._box[0])), int(round(self._box[1]))
         w, h = max(1, int(round(self._box[2]))), max(1, int(round(self._box[3])))
+        # MIL samples its positives at shifted copies of the box that lie inside the frame: a box as tall
+        # or as wide as the frame (a close-up cut by both edges, real footage) leaves none and init asserts.
+        w, h = min(w, frame.shape[1] - 1), min(h, frame.shape[0] - 1)
         seed_opencv_random(self.seed)  # before construction: MIL copies the RNG state when it is built
         self._tracker = self._create()  # a fresh object: OpenCV trackers cannot be re-initialised reliably
         self._tracker.init(np.ascontiguousarray(frame), (x, y, w, h))
