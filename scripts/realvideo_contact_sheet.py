@@ -26,7 +26,7 @@ from siamtrack.data.registry import READERS
 from siamtrack.data.sequence import Sequence
 
 REPO = Path(__file__).resolve().parents[1]
-TILE = 150  # tile height in pixels
+TILE = 120  # tile height in pixels (small committed sheets; --png for a close look)
 
 
 def _tile(frame: np.ndarray, box: np.ndarray, label: str) -> np.ndarray:
@@ -54,7 +54,7 @@ def _tile(frame: np.ndarray, box: np.ndarray, label: str) -> np.ndarray:
     return tile
 
 
-def contact_sheet(seq: Sequence, every: int, width: int = 1200) -> np.ndarray:
+def contact_sheet(seq: Sequence, every: int, width: int = 1000) -> np.ndarray:
     """Tiles of frames ``0, every, 2 * every, ...`` and the last frame of ``seq``, in rows of at most ``width`` px."""
     first = int(seq.meta.get("first", 0))
     indices = sorted({*range(0, len(seq), every), len(seq) - 1})
@@ -93,7 +93,7 @@ def main(argv: list[str] | None = None) -> None:
                 continue
             every = args.every or max(3, int(np.ceil(len(seq) / 24)))
             sheet = contact_sheet(seq, every)
-            cv2.imwrite(str(out / f"{seq.name}.jpg"), sheet, [cv2.IMWRITE_JPEG_QUALITY, 70])
+            cv2.imwrite(str(out / f"{seq.name}.jpg"), sheet, [cv2.IMWRITE_JPEG_QUALITY, 60])
             if args.png:
                 cv2.imwrite(str(out / f"{seq.name}.png"), sheet)
             print(f"{seq.name}: every {every} frames -> {out / seq.name}.jpg")

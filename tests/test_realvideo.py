@@ -6,6 +6,7 @@ run; a missing clip fails here with that command, never skips.
 
 from __future__ import annotations
 
+import os
 import threading
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from siamtrack.data.pairs import TrackingPairs
 from siamtrack.data.readers.common import parse_boxes
 from siamtrack.data.readers.realvideo import ANNOTATIONS, FETCH_COMMAND, load_index, load_realvideo
 from siamtrack.data.registry import READERS
+from siamtrack.data.sequence import Sequence
 from siamtrack.data.video import VideoFrames, count_frames
 from siamtrack.eval.metrics import iou_xywh
 from siamtrack.eval.runner import run_sequence
@@ -137,8 +139,6 @@ def test_siamtrack_eval_reads_both_splits_by_name():
 
 def _peer_nanotrack() -> Path:
     """NanoTrack v2's model folder: $SIAMTRACK_NANOTRACK_DIR, else the workplace's shared/peers/nanotrack_v2."""
-    import os
-
     env = os.environ.get("SIAMTRACK_NANOTRACK_DIR")
     return Path(env) if env else ROOT.parent / "shared" / "peers" / "nanotrack_v2"
 
@@ -159,8 +159,8 @@ def test_nanotrack_tracks_a_short_real_clip(splits):
     if not (folder / "backbone.onnx").is_file():
         pytest.skip(f"NanoTrack v2's ONNX files are outside the repository and not at {folder} "
                     "(set SIAMTRACK_NANOTRACK_DIR)")
-    seq = next(s for s in splits["eval"] if s.name == "carphone_head").starting_at(0)
-    seq = type(seq)(name=seq.name, boxes=seq.boxes[:30], frames=seq.frames[:30], meta=seq.meta)
+    full = next(s for s in splits["eval"] if s.name == "carphone_head")
+    seq = Sequence(name=full.name, boxes=full.boxes[:30], frames=full.frames[:30], meta=full.meta)
     run = run_sequence(make_baseline("nanotrack", model_dir=folder), seq)
     ious = [iou_xywh(p, g) for p, g in zip(run.boxes[1:], seq.boxes[1:])]
     assert np.mean(ious) > 0.5 and np.isfinite(run.scores[1:]).all()
