@@ -139,8 +139,9 @@ def read_state_dict(path: str | Path, what: str = "weights file") -> dict[str, t
 
 def _torchvision_file(name: str) -> Path:
     """The torch hub cache file of torchvision weights ``name``, downloaded by torchvision's API if absent."""
-    from torchvision.models import get_weight
+    from siamtrack.torchvision_loader import load_torchvision
 
+    get_weight = load_torchvision(f"pretrained=torchvision:{name}").models.get_weight
     try:
         weights = get_weight(name)
     except (ValueError, KeyError, AttributeError) as exc:

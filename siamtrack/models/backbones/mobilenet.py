@@ -10,6 +10,7 @@ from torch import nn
 from siamtrack.models.backbones.base import Backbone, FeatureInfo
 from siamtrack.models.backbones.layers import EvalBatchNorm2d, ImageNetInput
 from siamtrack.models.pretrained import Layout, PretrainedWeights, load_pretrained
+from siamtrack.torchvision_loader import load_torchvision
 
 __all__ = ["MobileNetV2", "tonylins_layout", "torchvision_layout"]
 
@@ -84,8 +85,7 @@ class MobileNetV2(Backbone):
     def __init__(self, width: float = 1.0, last_block: int = 6, dilate: bool = True, pretrained: str | None = None,
                  bn_eval: bool = True, imagenet_input: bool = True):
         super().__init__()
-        from torchvision.models import mobilenet_v2
-
+        mobilenet_v2 = load_torchvision("the MobileNetV2 backbone").models.mobilenet_v2
         if last_block not in STAGE_ENDS:
             raise ValueError(f"MobileNetV2 last_block={last_block} must end a stage: one of {list(STAGE_ENDS)}")
         if not width > 0:

@@ -36,6 +36,7 @@ from siamtrack.models.backbones.base import Backbone, FeatureInfo
 from siamtrack.models.backbones.layers import EvalBatchNorm2d, ImageNetInput
 from siamtrack.models.backbones.mobilenet import STAGE_ENDS
 from siamtrack.models.pretrained import Layout, PretrainedWeights, load_pretrained
+from siamtrack.torchvision_loader import load_torchvision
 
 __all__ = ["PysotMobileNetV2", "PysotResNet50"]
 
@@ -63,8 +64,7 @@ class PysotResNet50(Backbone):
     def __init__(self, last_layer: str = "layer4", width: float = 1.0, pretrained: str | None = None,
                  bn_eval: bool = True, imagenet_input: bool = False):
         super().__init__()
-        from torchvision.models.resnet import Bottleneck
-
+        Bottleneck = load_torchvision("the pysot ResNet-50 backbone").models.resnet.Bottleneck
         names = ("layer2", "layer3", "layer4")
         if last_layer not in names:
             raise ValueError(f"PysotResNet50 last_layer={last_layer!r} must be one of {list(names)}")

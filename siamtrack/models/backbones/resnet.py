@@ -10,6 +10,7 @@ from torch import nn
 from siamtrack.models.backbones.base import Backbone, FeatureInfo
 from siamtrack.models.backbones.layers import EvalBatchNorm2d, ImageNetInput
 from siamtrack.models.pretrained import Layout, PretrainedWeights, load_pretrained
+from siamtrack.torchvision_loader import load_torchvision
 
 __all__ = ["ResNet"]
 
@@ -44,8 +45,7 @@ class ResNet(Backbone):
     def __init__(self, depth: int = 50, last_layer: str = "layer4", dilate: bool = True, width: float = 1.0,
                  pretrained: str | None = None, bn_eval: bool = True, imagenet_input: bool = True):
         super().__init__()
-        from torchvision.models import resnet
-
+        resnet = load_torchvision("the ResNet backbone").models.resnet
         builders = {18: resnet.resnet18, 34: resnet.resnet34, 50: resnet.resnet50}
         if depth not in builders:
             raise ValueError(f"ResNet depth={depth}: torchvision builds 18, 34 or 50 here")
