@@ -6,8 +6,6 @@
 #   exported/bench_tiny first, whose timings say nothing about the demo's full-width network.
 # Each creates .venv on first use (scripts/setup_env.sh) and is fast afterwards.
 PY := .venv/bin/python
-# The committed bundle (README: Shipped bundle); make clean keeps it.
-SHIPPED := exported/siamfc_photo
 BUNDLE ?= $(if $(wildcard exported/demo/bundle.json),exported/demo,exported/bench_tiny)
 
 .PHONY: env demo test install-check bench clean
@@ -37,5 +35,7 @@ bench: env
 	fi
 	$(PY) -m siamtrack.cli.bench runtime bundle=$(BUNDLE)
 
+# Generated bundles go; every bundle git tracks (the shipped ones) stays.
 clean:
-	rm -rf runs outputs build dist $(filter-out $(SHIPPED)/,$(wildcard exported/*/))
+	rm -rf runs outputs build dist
+	git clean -fdxq -- exported/

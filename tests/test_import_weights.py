@@ -10,6 +10,7 @@ and the bundle's graphs compared with the peer network's own forward.
 from __future__ import annotations
 
 import json
+import os
 import math
 
 import cv2
@@ -336,7 +337,7 @@ def test_siamfc_pytorch_bundle_carries_the_source_conventions(siamfc_pytorch_bun
                                "window_influence": 0.176, "response_up": 16, "min_scale": 0.2, "max_scale": 5.0}
     source = meta["source"]
     assert source["importer"] == "siamfc-pytorch" and source["sha256"] == sha256_file(ckpt)
-    assert source["path"] == str(ckpt.resolve()) and source["config"] is None
+    assert source["path"] == "../siamfc_alexnet_e50.pth" and source["config"] is None  # relative to the bundle
     assert source["architecture"]["channels"] == [96, 256, 384, 384, 256]
     assert source["architecture"]["bn_eps"] == 1e-6 and source["options"] == {"out_scale": 0.001}
     assert "checkpoint" not in source  # that key means a siamtrack checkpoint to siamtrack-bench
@@ -470,7 +471,8 @@ def test_pysot_bundle_carries_the_source_conventions(pysot_bundle):
     assert np.array_equal(boxes[2, :, 0, 1], -80 + 8 * np.arange(21))
     source = meta["source"]
     assert source["importer"] == "pysot" and source["sha256"] == sha256_file(ckpt)
-    assert source["config"] == {"path": str(config.resolve()), "sha256": sha256_file(config)}
+    relative = os.path.relpath(config, bundle)  # bundle.json names no machine's folders
+    assert source["config"] == {"path": relative, "sha256": sha256_file(config)} and not relative.startswith("/")
     assert source["architecture"]["channels"] == [12, 32, 48, 48, 32]
 
 

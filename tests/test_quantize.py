@@ -113,4 +113,4 @@ def test_export_cli_quantizes(tmp_path, subprocess_env):
                "quantize_options.calibration_pairs=4", "quantize_options.check_pairs=2")
     assert "int8 (QDQ" in proc.stdout
     meta = load_bundle_meta(tmp_path / "b8")
-    assert meta.precision == "int8" and meta.source["checkpoint"] == str(ckpt.resolve())
+    assert meta.precision == "int8" and meta.source["checkpoint"] == "../run/checkpoints/step_00000002.pt"

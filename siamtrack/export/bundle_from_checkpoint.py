@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -36,10 +37,15 @@ def spec_from_config(config: dict[str, Any], search_size: int | None = None,
     )
 
 
-def training_provenance(checkpoint: str | Path, data: dict[str, Any]) -> dict[str, Any]:
+def relative_to_bundle(path: str | Path, bundle_dir: str | Path) -> str:
+    """``path`` relative to the bundle folder, POSIX separators: ``bundle.json`` names no machine's folders."""
+    return Path(os.path.relpath(Path(path).resolve(), Path(bundle_dir).resolve())).as_posix()
+
+
+def training_provenance(checkpoint: str | Path, data: dict[str, Any], bundle_dir: str | Path) -> dict[str, Any]:
     """What ``bundle.json``'s ``source`` records about the run a checkpoint comes from.
 
-    The checkpoint's path and hash, its step, the run's seed, family, the
+    The checkpoint's path (relative to the bundle folder) and hash, its step, the run's seed, family, the
     pretrained weights its backbone started from (source and sha256), training
     data config, the whole resolved config, the command line that started it
     (when ``siamtrack-train`` did), the source commit it trained with
@@ -50,9 +56,10 @@ def training_provenance(checkpoint: str | Path, data: dict[str, Any]) -> dict[st
     Args:
         checkpoint: The checkpoint file (its path and hash are recorded).
         data: Its payload, as ``load_checkpoint(checkpoint)`` returned it.
+        bundle_dir: The bundle folder the path is made relative to.
     """
     config = data["config"]
-    return {"checkpoint": str(Path(checkpoint).resolve()), "checkpoint_sha256": sha256_file(checkpoint),
+    return {"checkpoint": relative_to_bundle(checkpoint, bundle_dir), "checkpoint_sha256": sha256_file(checkpoint),
             "step": int(data["step"]), "seed": config.get("seed"), "family": config["model"]["family"],
             "commit": data.get("versions", {}).get("siamtrack_commit", "unknown"),
             "command": data.get("command"), "train_seconds": round(float(data.get("train_seconds", 0.0)), 1),
@@ -96,7 +103,7 @@ def export_checkpoint(checkpoint: str | Path, output: str | Path, search_size: i
     data = load_checkpoint(checkpoint)
     model, config, weights = network_from_checkpoint(data, f"checkpoint {checkpoint}")
     spec = spec_from_config(config, search_size, tracker_overrides, opset, tolerance)
-    source = {**training_provenance(checkpoint, data), "weights": weights}
+    source = {**training_provenance(checkpoint, data, output), "weights": weights}
     # Quantization runs on the staged fp32 bundle, so a failed int8 check publishes nothing either.
     finish = (lambda folder: quantize_bundle(folder, folder, quantize_config)) if quantize == "int8" else None
     return export_bundle(model, spec, output, real_pair=synthetic_pair(spec), source=source, finish=finish)

@@ -23,7 +23,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from siamtrack.export.bundle_from_checkpoint import synthetic_pair
+from siamtrack.export.bundle_from_checkpoint import relative_to_bundle, synthetic_pair
 from siamtrack.export.importers import pysot, siamfc_pytorch
 from siamtrack.export.importers.base import ImportedModel
 from siamtrack.export.importers.state_dict import WeightImportError
@@ -100,7 +100,7 @@ def import_weights(source: str, checkpoint: str | Path, output: str | Path, conf
     spec.opset, spec.tolerance = opset, tolerance
 
     def file_record(path: str | Path) -> dict[str, str]:
-        return {"path": str(Path(path).resolve()), "sha256": sha256_file(path)}
+        return {"path": relative_to_bundle(path, output), "sha256": sha256_file(path)}
 
     # Not "checkpoint": that key names a siamtrack training checkpoint (siamtrack-bench reloads it).
     provenance = {"importer": source, **file_record(checkpoint),
