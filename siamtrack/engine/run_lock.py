@@ -12,7 +12,10 @@ run's weights. :func:`acquire_run_lock` takes ``<run_dir>/run.lock``:
   holder and what to do;
 * within one process the lock is re-entrant (the CLI takes it before building
   the trainer, :meth:`~siamtrack.engine.trainer.Trainer.fit` takes it again);
-* it is released (file removed) by :func:`release_run_lock` or at exit.
+* it is released (file removed) by :func:`release_run_lock` or at exit;
+* ``run.lock`` must be a regular file: it is opened with ``O_NOFOLLOW``, so a
+  symbolic link planted under that name is refused instead of followed (the
+  lock's truncate-and-write would otherwise overwrite whatever it points at).
 
 On a platform without ``fcntl`` the pid in the file is checked instead
 (``os.kill(pid, 0)``), which cannot tell a reused pid from the holder.
@@ -25,6 +28,7 @@ import json
 import logging
 import os
 import socket
+import stat
 import sys
 import time
 from pathlib import Path
@@ -49,6 +53,28 @@ _HELD: dict[Path, IO[str]] = {}
 
 class RunLockError(RuntimeError):
     """Another live process holds the run folder."""
+
+
+#: ``open(2)`` flags of the lock file: read-write, created if missing, never through a symbolic link.
+_OPEN_FLAGS = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+
+
+def _open_lock_file(path: Path) -> IO[str]:
+    """``path`` opened for reading and writing without following a symbolic link.
+
+    Raises:
+        RunLockError: if ``path`` is a symbolic link, or anything but a regular file, or cannot be opened.
+    """
+    try:
+        fd = os.open(path, _OPEN_FLAGS, 0o644)
+    except OSError as exc:
+        kind = "a symbolic link" if path.is_symlink() else f"not openable ({exc.strerror})"
+        raise RunLockError(f"lock file {path} is {kind}; siamtrack-train writes its own regular file there: "
+                           f"remove {path} (nothing else in the run folder needs to change)") from exc
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        raise RunLockError(f"lock file {path} is not a regular file; remove it and start the run again")
+    return os.fdopen(fd, "r+")
 
 
 def _read(path: Path) -> dict:
@@ -142,16 +168,17 @@ def acquire_run_lock(run_dir: str | Path) -> bool:
     me = {"pid": os.getpid(), "host": socket.gethostname(), "started": time.time(),
           "command": " ".join(sys.argv)[:300]}
     while True:
-        handle = open(path, "a+")
+        handle = _open_lock_file(path)
         if fcntl is not None:
             if not _try_flock(handle):
                 info = _read(path)
                 handle.close()
                 raise _busy(run_dir, info)
             # The previous holder may have removed the file between our open and our flock:
-            # then we locked an orphan inode and must start again on the new file.
+            # then we locked an orphan inode and must start again on the new file (lstat: a
+            # symbolic link put in its place is another inode, and the next open refuses it).
             try:
-                same = os.stat(path).st_ino == os.fstat(handle.fileno()).st_ino
+                same = os.lstat(path).st_ino == os.fstat(handle.fileno()).st_ino
             except FileNotFoundError:
                 same = False
             if not same:
