@@ -13,9 +13,9 @@ from omegaconf import DictConfig, OmegaConf
 
 from siamtrack.cli._hydra import run_hydra
 from siamtrack.engine.build import build_trainer, check_moved_keys, check_train_config
-from siamtrack.engine.checkpoint import CheckpointError
+from siamtrack.engine.checkpoint import CheckpointError, check_new_run
 from siamtrack.engine.distributed import shutdown_distributed
-from siamtrack.engine.run_lock import RunLockError, acquire_run_lock, check_run_folder_free, release_run_lock
+from siamtrack.engine.run_lock import RunLockError, acquire_run_lock, release_run_lock
 from siamtrack.engine.settings import ConfigError
 from siamtrack.engine.sweep import write_final_metrics
 from siamtrack.engine.tasks import NonFiniteLossError
@@ -43,19 +43,30 @@ class SettingsCheck(Callback):
 
 
 class RunFolderCheck(Callback):
-    """Hydra callback (``configs/train.yaml``): stop before Hydra writes ``.hydra/`` into a run folder in use.
+    """Hydra callback (``configs/train.yaml``): take the run folder's lock before Hydra writes ``.hydra/`` into it.
 
-    Runs before the job starts, so a second run with the same ``run_name``
-    leaves the first one's files alone; the lock itself is taken in
-    :func:`_train` (and again, re-entrantly, by the trainer).
+    Runs before the job starts, so of two runs started at once with the same
+    ``run_name`` only the one holding the lock ever writes there: the other
+    fails naming the holder and leaves the folder (``.hydra/`` included) as
+    the first one wrote it. :func:`_train` re-enters the lock (as does the
+    trainer) and gives it back when the run ends. A run without
+    ``trainer.resume`` into a folder holding another run's checkpoints fails
+    here too (:func:`~siamtrack.engine.checkpoint.check_new_run`), before its
+    ``.hydra/`` would replace that run's.
     """
 
     def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
         run_dir = OmegaConf.select(config, "hydra.run.dir")
         if run_dir and _is_rank0():
             try:
-                check_run_folder_free(run_dir)
-            except RunLockError as exc:
+                took = acquire_run_lock(run_dir)
+                try:
+                    check_new_run(run_dir, OmegaConf.select(config, "trainer.resume"))
+                except CheckpointError:
+                    if took:
+                        release_run_lock(run_dir)
+                    raise
+            except (RunLockError, CheckpointError) as exc:
                 print(f"error: {exc}", file=sys.stderr)
                 sys.exit(1)
 
@@ -67,10 +78,12 @@ def _is_rank0() -> bool:
 
 def _train(cfg: DictConfig) -> dict:
     run_dir = HydraConfig.get().runtime.output_dir
-    took_lock = False
+    owns_folder = _is_rank0()
     try:
-        # Before anything is built, and held until the results are written (the trainer re-enters it).
-        took_lock = _is_rank0() and acquire_run_lock(run_dir)
+        # Held from RunFolderCheck (a multirun job takes it here) until the results are written; the
+        # trainer re-enters it.
+        if owns_folder:
+            acquire_run_lock(run_dir)
         trainer = build_trainer(cfg, run_dir)
         trainer.command = " ".join(["siamtrack-train", *HydraConfig.get().overrides.task])
         result = trainer.fit()
@@ -83,7 +96,7 @@ def _train(cfg: DictConfig) -> dict:
         sys.exit(1)
     finally:
         shutdown_distributed()
-        if took_lock:
+        if owns_folder:
             release_run_lock(run_dir)
 
 

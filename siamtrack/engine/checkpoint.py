@@ -46,6 +46,39 @@ def nonfinite_tensors(payload: Any, prefix: str = "") -> list[str]:
     return bad
 
 
+def stored_elements(tensor: torch.Tensor) -> int:
+    """How many elements of ``tensor``'s dtype its storage really holds (what a file gave it)."""
+    return tensor.untyped_storage().nbytes() // max(tensor.element_size(), 1)
+
+
+def expanded_tensors(payload: Any, prefix: str = "") -> list[str]:
+    """Dotted names of the tensors in ``payload`` that claim more elements than their storage holds.
+
+    A tensor saved as a stride-0 or overlapping view (``torch.zeros(1).expand(10**6, 10**6)``) is a few
+    bytes in the file but reads as a huge one: any operation over it (a finiteness check, a copy into a
+    network) would allocate its full size. Checkpoints and peers' weight files are refused for them.
+
+    Args:
+        payload: Nested dicts / lists / tuples of tensors and plain values.
+        prefix: Name of ``payload`` itself.
+
+    Returns:
+        e.g. ``["modules.model.backbone.conv1.weight"]``; empty when every tensor is backed by its own data.
+    """
+    if isinstance(payload, torch.Tensor):
+        return [] if payload.numel() <= stored_elements(payload) else [prefix or "<tensor>"]
+    if isinstance(payload, dict):
+        items = payload.items()
+    elif isinstance(payload, (list, tuple)):
+        items = enumerate(payload)
+    else:
+        return []
+    bad: list[str] = []
+    for key, value in items:
+        bad += expanded_tensors(value, f"{prefix}.{key}" if prefix else str(key))
+    return bad
+
+
 def _describe(names: list[str]) -> str:
     shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
     return f"{len(names)} tensor(s) hold NaN/inf ({shown})"
@@ -89,8 +122,9 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
 
     Raises:
         CheckpointError: naming the file, when it is missing, unreadable,
-            carries pickled code, lacks the siamtrack checkpoint keys, or its
-            weights or optimiser state hold NaN/inf (naming the tensor).
+            carries pickled code, lacks the siamtrack checkpoint keys, holds a
+            tensor larger than its stored data (a stride-0 view, :func:`expanded_tensors`),
+            or its weights or optimiser state hold NaN/inf (naming the tensor).
     """
     path = Path(path)
     if not path.is_file():
@@ -105,6 +139,12 @@ def load_checkpoint(path: str | Path, map_location: str | torch.device = "cpu") 
     if data.get("format_version", 0) > CHECKPOINT_FORMAT:
         raise CheckpointError(f"checkpoint {path} has format {data['format_version']}, newer than this "
                               f"siamtrack ({CHECKPOINT_FORMAT}); upgrade siamtrack")
+    # Before anything reads the tensors' values: a stride-0 view would make that read allocate its claimed size.
+    expanded = expanded_tensors(data)
+    if expanded:
+        raise CheckpointError(f"checkpoint {path} holds {len(expanded)} tensor(s) that claim more values than the "
+                              f"file stores (stride-0 or overlapping views, e.g. {expanded[0]}); siamtrack-train "
+                              "never writes those: the file is not a plain checkpoint")
     bad = nonfinite_tensors({k: data[k] for k in ("modules", "optimizers") if k in data})
     if bad:
         raise CheckpointError(f"checkpoint {path} is poisoned: {_describe(bad)}; use an earlier checkpoint of "
@@ -117,14 +157,42 @@ def checkpoint_path(ckpt_dir: str | Path, step: int) -> Path:
     return Path(ckpt_dir) / f"step_{step:08d}.pt"
 
 
-def find_latest(ckpt_dir: str | Path) -> Path | None:
-    """The newest loadable checkpoint in ``ckpt_dir``, skipping broken ones."""
+def step_files(ckpt_dir: str | Path) -> list[Path]:
+    """The ``step_*.pt`` files of ``ckpt_dir``, newest step first (loadable or not; none if it is missing)."""
     ckpt_dir = Path(ckpt_dir)
     if not ckpt_dir.is_dir():
-        return None
-    candidates = sorted((p for p in ckpt_dir.iterdir() if _STEP_FILE.search(p.name)),
-                        key=lambda p: int(_STEP_FILE.search(p.name).group(1)), reverse=True)
-    for p in candidates:
+        return []
+    return sorted((p for p in ckpt_dir.iterdir() if _STEP_FILE.search(p.name)),
+                  key=lambda p: int(_STEP_FILE.search(p.name).group(1)), reverse=True)
+
+
+def check_new_run(run_dir: str | Path, resume: Any) -> None:
+    """Refuse to start a run from step 0 in a folder that already holds another run's checkpoints.
+
+    A second run without ``trainer.resume`` would overwrite the first one's
+    ``step_*.pt`` up to its own last step and leave the later ones, so the
+    folder (and a later ``resume=auto``) would mix two runs.
+
+    Args:
+        run_dir: The run folder (its ``checkpoints/`` is looked at).
+        resume: The run's ``trainer.resume`` (anything set means it continues a run).
+
+    Raises:
+        CheckpointError: naming the folder, its newest checkpoint and the two ways on.
+    """
+    if resume:
+        return
+    found = step_files(Path(run_dir) / "checkpoints")
+    if found:
+        raise CheckpointError(
+            f"run folder {run_dir} already holds the checkpoints of a run ({len(found)} file(s), newest "
+            f"{found[0].name}); continue that run with trainer.resume=auto, or start a new one under another "
+            "run_name=... (or hydra.run.dir=...); nothing in the folder was changed")
+
+
+def find_latest(ckpt_dir: str | Path) -> Path | None:
+    """The newest loadable checkpoint in ``ckpt_dir``, skipping broken ones."""
+    for p in step_files(ckpt_dir):
         try:
             load_checkpoint(p)
         except CheckpointError as exc:

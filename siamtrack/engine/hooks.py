@@ -42,6 +42,7 @@ from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
+from siamtrack.engine.checkpoint import check_new_run
 from siamtrack.engine.distributed import max_parameter_divergence
 from siamtrack.engine.run_lock import acquire_run_lock, release_run_lock, remove_stale_temporaries
 from siamtrack.engine.settings import ConfigError, check_choice, check_int, check_number
@@ -178,11 +179,16 @@ class RunFolder(Hook):
 
 
 class ResumeOrInit(Hook):
-    """Apply ``trainer.resume`` or, when nothing was resumed, ``trainer.init_from``; then write ``run_info.json``."""
+    """Apply ``trainer.resume`` or, when nothing was resumed, ``trainer.init_from``; then write ``run_info.json``.
+
+    A run without ``trainer.resume`` into a folder that holds checkpoints fails first
+    (:func:`~siamtrack.engine.checkpoint.check_new_run`): the two runs' files would mix.
+    """
 
     priority = RESUME
 
     def before_train(self) -> None:
+        check_new_run(self.trainer.run_dir, self.trainer.cfg.resume)
         if not self.trainer.maybe_resume():  # a resumed run has its own weights; init_from only starts a run
             self.trainer.maybe_init()
         self.trainer.write_run_info()
