@@ -302,7 +302,7 @@ class TrackingPairs(Dataset):
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
         if not 0 <= index < self.length:
             raise IndexError(f"index {index} out of range for {self.length} pairs")
-        return pair_to_item(self.pair(int(index)))
+        return pair_to_item(self.pair(int(index)), f"{self.name} pair {index}")
 
 
 class StillPairs(Dataset):
@@ -397,7 +397,7 @@ class StillPairs(Dataset):
     def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
         if not 0 <= index < self.length:
             raise IndexError(f"index {index} out of range for {self.length} pairs")
-        return pair_to_item(self.pair(int(index)))
+        return pair_to_item(self.pair(int(index)), f"{self.name} pair {index}")
 
 
 class MixedPairs(Dataset):

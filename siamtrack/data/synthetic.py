@@ -338,8 +338,43 @@ def to_tensor(image: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(image.transpose(2, 0, 1))).float()
 
 
-def pair_to_item(pair: dict) -> dict[str, torch.Tensor]:
-    """A rendered or read pair as a training item (the dict every task consumes)."""
+def check_pixels(image: np.ndarray, where: str) -> None:
+    """Refuse crop pixels that are not raw 0..255 values: NaN, inf, or beyond the range.
+
+    Frames read from files are uint8 and always pass; a reader or dataset of its
+    own that yields float frames could carry NaN/inf (a NaN loss) or values
+    such as 3e38 (a finite loss, but BatchNorm's running variance overflows).
+
+    Args:
+        image: ``[H, W, 3]`` crop.
+        where: The source and item, named in the error.
+
+    Raises:
+        ValueError: naming ``where``, how many values are bad and the first one.
+    """
+    if image.dtype == np.uint8:
+        return
+    values = np.asarray(image, np.float64)
+    bad = ~np.isfinite(values) | (values < 0) | (values > 255)
+    if bad.any():
+        first = float(values[bad].flat[0])
+        raise ValueError(f"{where} holds {int(bad.sum())} pixel value(s) that are not raw 0..255 values (first: "
+                         f"{first!r}); the frames of this source are broken (non-finite or out of range)")
+
+
+def pair_to_item(pair: dict, where: str = "a training pair") -> dict[str, torch.Tensor]:
+    """A rendered or read pair as a training item (the dict every task consumes).
+
+    Args:
+        pair: ``exemplar`` / ``search`` crops ``[H, W, 3]`` (uint8, or float with raw 0..255 values), ``box``
+            and optionally ``negative``.
+        where: The source and index of the pair, named when a crop holds a bad pixel (:func:`check_pixels`).
+
+    Raises:
+        ValueError: for a crop pixel that is NaN, inf or outside 0..255.
+    """
+    for key in ("exemplar", "search"):
+        check_pixels(pair[key], f"{where}: the {key} crop")
     return {
         "exemplar": to_tensor(pair["exemplar"]),
         "search": to_tensor(pair["search"]),
@@ -387,7 +422,8 @@ class SyntheticPairs(Dataset):
         index, progress = key if isinstance(key, tuple) else (key, 1.0)
         if not 0 <= index < self.length:
             raise IndexError(f"index {index} out of range for {self.length} pairs")
-        return pair_to_item(self.render(int(index), at_progress(self.config, float(progress))))
+        return pair_to_item(self.render(int(index), at_progress(self.config, float(progress))),
+                            f"synthetic data (seed {self.seed}) pair {index}")
 
     def render(self, index: int, cfg: PairConfig) -> dict:
         """Pair ``index`` rendered with ``cfg`` (:func:`render_pair`'s dict); sources with other looks override it."""

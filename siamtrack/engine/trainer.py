@@ -356,7 +356,24 @@ class Trainer:
         dtype = torch.bfloat16 if self.cfg.precision == "bf16" else torch.float16
         return torch.autocast(self.device.type, dtype=dtype)
 
+    def _nonfinite_buffer(self) -> str | None:
+        """The first floating-point buffer of the networks holding NaN/inf (``"model.bn1.running_var"``), if any."""
+        buffers = [(f"{m}.{b}", buf) for m, module in self.modules.items()
+                   for b, buf in module.named_buffers() if buf.is_floating_point()]
+        if not buffers or bool(torch.stack([torch.isfinite(buf).all() for _, buf in buffers]).all()):
+            return None  # one device sync for all of them
+        return next(name for name, buf in buffers if not bool(torch.isfinite(buf).all()))
+
     def _backward(self, loss: torch.Tensor, name: str) -> None:
+        # A finite loss does not mean a clean forward pass: a value beyond float32's range in a batch (a pixel
+        # of 3e38) makes BatchNorm's running variance inf while its batch statistics still normalise. Stop
+        # before anything steps, so trainer.nonfinite=skip can restore the buffers as for a NaN loss.
+        poisoned = self._nonfinite_buffer()
+        if poisoned is not None:
+            raise NonFiniteLossError(
+                f"buffer {poisoned} holds NaN/inf after the forward pass of step {self.step} (the loss was "
+                f"finite); stopping before the {name} optimiser step, so the last checkpoint is intact. A batch "
+                "holds values beyond float32's range: check the data (trainer.nonfinite=skip skips such steps)")
         opt = self.optimizers[name]
         params = [p for g in opt.param_groups for p in g["params"]]
         if self.scaler is not None:
