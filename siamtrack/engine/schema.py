@@ -13,7 +13,12 @@ config before anything is built:
   hold only the keyword arguments of the callable it names
   (:func:`accepted_keys`), besides Hydra's ``_name_`` keys. ``optim`` and
   ``schedule`` are checked against their callables by their factories in
-  :mod:`siamtrack.engine.build`.
+  :mod:`siamtrack.engine.build`; their values are plain arguments, so a
+  ``_target_`` nested inside them is refused here, before anything is called;
+* ``model.input`` may hold the keys of a bundle's ``input`` block, and
+  ``model.tracker`` only the keys the runtime tracker of the task's head type
+  reads (:func:`siamtrack.runtime.registry.tracker_keys`): they go into the
+  exported bundle, where a misspelt one would be ignored and its default used.
 
 Looking a callable up runs no code that the config names and the run would not
 run anyway: a network part is found through the registry's exact names
@@ -38,6 +43,8 @@ from omegaconf import DictConfig, OmegaConf
 from siamtrack.engine.settings import ConfigError, unknown_keys
 from siamtrack.engine.trainer import TrainerConfig
 from siamtrack.models.registry import NETWORK_PARTS, network_part
+from siamtrack.runtime.bundle import INPUT_KEYS
+from siamtrack.runtime.registry import tracker_keys
 
 __all__ = ["APP_KEYS", "MODEL_KEYS", "TRAINER_KEYS", "TRAIN_KEYS", "accepted_keys", "check_config_keys"]
 
@@ -124,6 +131,31 @@ def _check_targets(node: Any, path: str, find: Finder) -> None:
         _check_targets(value, f"{path}.{key}", find)
 
 
+def _refuse_nested_targets(node: Any, path: str, what: str) -> None:
+    """``node`` (at key ``path``) holds plain arguments only: a ``_target_`` below its top level is refused."""
+    children = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
+    for key, value in children:
+        sub = f"{path}[{key}]" if isinstance(node, list) else f"{path}.{key}"
+        if isinstance(value, dict) and "_target_" in value:
+            raise ConfigError(f"{sub}._target_: the values of {what} are plain arguments of its own _target_, "
+                              "not objects to build; give a number, string or list")
+        _refuse_nested_targets(value, sub, what)
+
+
+def _check_model_blocks(model: dict[str, Any]) -> None:
+    """``model.input`` and ``model.tracker`` against what the runtime reads from the exported bundle."""
+    _check_fixed(model.get("input"), "model.input", INPUT_KEYS, "an input setting of a bundle")
+    task = model.get("task")
+    target = task.get("_target_") if isinstance(task, dict) else None
+    if not isinstance(target, str) or "${" in target:
+        return
+    head_type = getattr(_own_callable(target, "model.task._target_"), "head_type", "")
+    keys = tracker_keys(head_type) if head_type else None
+    if keys is not None:
+        _check_fixed(model.get("tracker"), "model.tracker", keys,
+                     f"a tracker setting the runtime reads for a {head_type!r} head ({target})")
+
+
 def check_config_keys(cfg: DictConfig) -> None:
     """Refuse a key the composed training config cannot have, before anything is built.
 
@@ -140,9 +172,12 @@ def check_config_keys(cfg: DictConfig) -> None:
     _check_fixed(trainer, "trainer", TRAINER_KEYS, "a trainer setting")
     _check_fixed(model, "model", MODEL_KEYS, "a model key")
     if isinstance(model, dict):
+        _check_model_blocks(model)
         _check_targets(model.get("net"), "model.net", _network_part)
         _check_targets(model.get("task"), "model.task", _own_callable)
         _check_targets(model.get("hooks"), "model.hooks", _own_callable)
     _check_targets(tree.get("data"), "data", _own_callable)
+    for group in ("optim", "schedule"):
+        _refuse_nested_targets(tree.get(group), group, group)
     if isinstance(trainer, dict):
         _check_targets(trainer.get("hooks"), "trainer.hooks", _own_callable)

@@ -12,7 +12,8 @@ from siamtrack.runtime.bundle import BundleError, BundleMeta, load_bundle_meta, 
 from siamtrack.runtime.siamfc import ScoreMapParams, ScoreMapTracker
 from siamtrack.runtime.siamrpn import RPNParams, SiamRPNTracker
 
-__all__ = ["Tracker", "TRACKERS", "load_tracker", "register_tracker", "tracker_factory", "tracker_from_backend"]
+__all__ = ["Tracker", "TRACKERS", "load_tracker", "register_tracker", "tracker_factory", "tracker_from_backend",
+           "tracker_keys"]
 
 
 @runtime_checkable
@@ -50,6 +51,17 @@ def register_tracker(head_type: str, factory: Callable[[Backend, BundleMeta], Tr
 
 register_tracker("score_map", ScoreMapTracker, ScoreMapParams.from_meta)
 register_tracker("rpn", SiamRPNTracker, RPNParams.from_meta)
+
+
+def tracker_keys(head_type: str) -> tuple[str, ...] | None:
+    """The ``tracker`` keys the tracker of ``head_type`` reads (its ``params_type.TRACKER_KEYS``).
+
+    Returns:
+        The keys, or ``None`` for a head type with no registered tracker or one that does not list them.
+    """
+    params_type = getattr(TRACKERS.get(head_type), "params_type", None)
+    keys = getattr(params_type, "TRACKER_KEYS", None)
+    return tuple(keys) if keys is not None else None
 
 
 def tracker_from_backend(backend: Backend, meta: BundleMeta | Mapping[str, Any]) -> Tracker:

@@ -24,7 +24,7 @@ A subclass sets :attr:`~SiameseTracker.params_type` and implements
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
@@ -52,6 +52,10 @@ class SiameseParams:
     context: float
     # Keyword-only so that head types can add required fields after it.
     template_rate: float = field(default=0.0, kw_only=True)
+
+    #: The ``tracker`` keys :meth:`from_meta` reads (head types extend it); the training config's
+    #: ``model.tracker`` may hold no other (``siamtrack.engine.schema``).
+    TRACKER_KEYS: ClassVar[tuple[str, ...]] = ("template_rate",)
 
     @staticmethod
     def _shared_fields(meta: Mapping[str, Any], where: str) -> dict[str, Any]:

@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
@@ -81,6 +81,9 @@ class RPNParams(SiameseParams):
     min_size: float = 10.0
     top_k: int = 0
     nms_iou: float = 0.5
+
+    TRACKER_KEYS: ClassVar[tuple[str, ...]] = SiameseParams.TRACKER_KEYS + (
+        "penalty_k", "window_influence", "lr", "min_size", "top_k", "nms_iou")
 
     @classmethod
     def from_meta(cls, meta: Mapping[str, Any], where: str = "bundle.json") -> "RPNParams":

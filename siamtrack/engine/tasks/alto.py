@@ -161,6 +161,7 @@ class AltoTask(Task):
     """
 
     family = "alto"
+    head_type = "score_map"  # only the generator is exported
 
     def __init__(self, model: nn.Module, discriminator: nn.Module, radius: float = 16.0, family: str = "alto",
                  temperature: float = 1.0, adv_weight: float = 1.0, mse_weight: float = 1.0,

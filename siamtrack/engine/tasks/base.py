@@ -29,9 +29,12 @@ class Task:
 
     Attributes:
         family: Model family name, recorded in checkpoints and bundles.
+        head_type: The runtime ``head.type`` its exported bundles have (``"score_map"``, ``"rpn"``), which
+            says which ``model.tracker`` keys the config may hold; ``""``: not known here, not checked.
     """
 
     family: str = ""
+    head_type: str = ""
 
     def modules(self) -> dict[str, nn.Module]:
         """The networks to checkpoint, by name."""

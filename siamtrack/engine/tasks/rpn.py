@@ -41,6 +41,7 @@ class RPNTask(Task):
     """
 
     family = "siamrpn"
+    head_type = "rpn"
 
     def __init__(self, model: nn.Module, assign: AssignConfig | None = None, reg_weight: float = 1.2,
                  reg_loss: str = "smooth_l1", sigma: float = 3.0, positive_weighting: str = "batch",

@@ -53,6 +53,7 @@ class ScoreMapTask(Task):
     """
 
     family = "siamfc"
+    head_type = "score_map"
 
     def __init__(self, model: nn.Module, radius: float = 16.0, family: str = "siamfc"):
         self.model = model
@@ -141,6 +142,8 @@ class MultiMapTask(Task):
         param_groups: Parameters per optimiser name, when the terms use
             several optimisers (default: one ``model`` optimiser over everything).
     """
+
+    head_type = "score_map"
 
     def __init__(self, model: nn.Module, terms: Sequence[MapTerm], radius: float = 16.0, family: str = "",
                  param_groups: dict[str, list[nn.Parameter]] | None = None):
