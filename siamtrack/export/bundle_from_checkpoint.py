@@ -13,21 +13,35 @@ from siamtrack.export.model_io import network_from_checkpoint
 from siamtrack.export.onnx_export import DEFAULT_OPSET, ExportSpec, export_bundle
 from siamtrack.export.parity import ParityReport
 from siamtrack.export.quantize import QuantizeConfig, quantize_bundle
-from siamtrack.runtime.bundle import BundleMeta, sha256_file
+from siamtrack.runtime.bundle import MAX_SIDE, BundleError, BundleMeta, sha256_file
+
+
+def _crop_side(value: Any, key: str) -> int:
+    """A crop side from a stored (untrusted) config: an integer in ``[1, MAX_SIDE]``, before anything of that
+    size is rendered or traced (else :class:`BundleError` naming the key)."""
+    if type(value) is not int or not 1 <= value <= MAX_SIDE:
+        raise BundleError(f"{key}={value!r} must be an integer in [1, {MAX_SIDE}] (a crop side in pixels)")
+    return value
 
 
 def spec_from_config(config: dict[str, Any], search_size: int | None = None,
                      tracker_overrides: dict[str, Any] | None = None, opset: int = DEFAULT_OPSET,
                      tolerance: float = 1e-4) -> ExportSpec:
-    """Export settings from a training run's resolved config."""
+    """Export settings from a training run's resolved config.
+
+    Raises:
+        BundleError: for a crop side that is not an integer in ``[1, MAX_SIDE]``.
+        ValueError: for a tracker override the config's ``model.tracker`` does not have.
+    """
     model_cfg, data_cfg = config["model"], config["data"]
     unknown = set(tracker_overrides or {}) - set(model_cfg["tracker"])
     if unknown:
         raise ValueError(f"unknown tracker option(s) {sorted(unknown)}; valid: {sorted(model_cfg['tracker'])}")
     return ExportSpec(
         family=model_cfg["family"],
-        exemplar_size=int(data_cfg["exemplar_size"]),
-        search_size=int(search_size or data_cfg["search_size"]),
+        exemplar_size=_crop_side(data_cfg["exemplar_size"], "data.exemplar_size"),
+        search_size=_crop_side(search_size or data_cfg["search_size"], "search_size" if search_size
+                               else "data.search_size"),
         context=float(data_cfg.get("context", 0.5)),
         input=dict(model_cfg["input"]),
         tracker={**model_cfg["tracker"], **(tracker_overrides or {})},

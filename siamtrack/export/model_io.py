@@ -5,9 +5,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import torch
 from torch import nn
 
 from siamtrack.engine.checkpoint import CheckpointError, load_checkpoint
+from siamtrack.export.bounded_build import build_checked, file_values
 from siamtrack.models.registry import build_network
 
 
@@ -58,7 +60,9 @@ def load_network(checkpoint: str | Path, module: str | None = None) -> tuple[nn.
         entry of the checkpoint's modules that was loaded, e.g. "model_ema")``.
 
     Raises:
-        CheckpointError: for a missing, corrupt, non-plain or non-finite checkpoint.
+        CheckpointError: for a missing, corrupt, non-plain or non-finite checkpoint, or weights whose
+            names or shapes differ from the network its config describes (checked on the ``meta``
+            device before the network is allocated, :func:`~siamtrack.export.bounded_build.build_checked`).
         siamtrack.models.registry.UnsafeConfigError: for a network tree outside the registry.
         KeyError: if the checkpoint lacks the network ``module``.
     """
@@ -67,14 +71,24 @@ def load_network(checkpoint: str | Path, module: str | None = None) -> tuple[nn.
 
 def network_from_checkpoint(data: dict[str, Any], where: str,
                             module: str | None = None) -> tuple[nn.Module, dict[str, Any], str]:
-    """:func:`load_network` on a checkpoint payload already loaded with ``load_checkpoint`` (errors name ``where``)."""
+    """:func:`load_network` on a checkpoint payload already loaded with ``load_checkpoint`` (errors name ``where``).
+
+    The network is measured on the ``meta`` device first: its tensor names and shapes must be those of
+    the stored weights, so a config whose sizes were changed (``width: 64`` beside a narrow net's
+    tensors) fails naming the file before anything of that size is allocated.
+    """
     config = data["config"]
-    net = network_from_config(config, where)
-    module = module or config["model"].get("export_module", "model")
-    if module not in data["modules"]:
+    model = config.get("model") if isinstance(config, dict) else None
+    module = module or (model.get("export_module", "model") if isinstance(model, dict) else "model")
+    if not isinstance(module, str) or module not in data["modules"]:
         raise KeyError(f"{where} has no network {module!r}; it has {sorted(data['modules'])}")
     weights = exported_weights(data["modules"], module)
-    net.load_state_dict(data["modules"][weights])
+    state = data["modules"][weights]
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise CheckpointError(f"{where}: modules.{weights} is not a state dict (a mapping of names to tensors)")
+    net = build_checked(lambda: network_from_config(config, where), where, file_values(state.values()),
+                        expected=state, error=CheckpointError)
+    net.load_state_dict(state)
     return net.eval(), config, weights
 
 

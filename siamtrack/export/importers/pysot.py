@@ -57,6 +57,7 @@ from typing import Any
 import yaml
 
 from siamtrack.export.importers import pysot_rpnpp
+from siamtrack.export.bounded_build import build_checked, file_values
 from siamtrack.export.importers.base import ImportedModel
 from siamtrack.export.importers.state_dict import WeightImportError, finite_positive, load_renamed, read_state_dict
 from siamtrack.export.onnx_export import ExportSpec
@@ -122,6 +123,11 @@ def read_config(path: str | Path) -> dict[str, Any]:
         raw = yaml.safe_load(path.read_text(encoding="utf-8"))
     except yaml.YAMLError as exc:
         raise WeightImportError(f"pysot config {path} is not plain YAML data ({exc})") from exc
+    except UnicodeDecodeError as exc:
+        raise WeightImportError(f"pysot config {path} is not UTF-8 text (byte {exc.start}: {exc.reason}); "
+                                "save it as UTF-8") from exc
+    except RecursionError as exc:
+        raise WeightImportError(f"pysot config {path} is nested too deeply to be a pysot config") from exc
     if not isinstance(raw, dict):
         raise WeightImportError(f"pysot config {path} must be a YAML mapping, got {type(raw).__name__}")
     unknown = sorted(set(raw) - _TOP_LEVEL)
@@ -333,10 +339,13 @@ def load(checkpoint: str | Path, config: str | Path | None = None,
     if cfg["BACKBONE"]["TYPE"] in pysot_rpnpp.BACKBONES:
         return _load_rpnpp(cfg, checkpoint, where, search_size)
     st = parse_settings(cfg, where, search_size)
-    model = build_model(st, where)
+    state = read_state_dict(checkpoint)
+    # The config's sizes (width_mult) are measured against the weights the checkpoint stores before allocating.
+    model = build_checked(lambda: build_model(st, where), f"checkpoint {checkpoint} with {where}",
+                          file_values(state.values()), error=WeightImportError)
     modules = [*((f"backbone.{ours}", f"backbone.{theirs}") for ours, theirs in zip(_OURS, BACKBONE_KEYS[st.backbone])),
                *_HEAD_KEYS]
-    load_renamed(model, read_state_dict(checkpoint), modules, str(checkpoint),
+    load_renamed(model, state, modules, str(checkpoint),
                  f"pysot's ModelBuilder ({st.backbone} width_mult {st.width_mult:g} + DepthwiseRPN) of {where}")
     spec = ExportSpec(family="siamrpn", exemplar_size=st.exemplar_size, search_size=st.search_size,
                       context=st.context, input=dict(INPUT), tracker=dict(st.tracker))

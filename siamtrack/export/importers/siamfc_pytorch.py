@@ -30,6 +30,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from siamtrack.export.bounded_build import build_checked, file_values
 from siamtrack.export.importers.base import ImportedModel
 from siamtrack.export.importers.state_dict import (WeightImportError, finite_positive, load_renamed,
                                                    read_state_dict, require_tensor)
@@ -86,12 +87,17 @@ def load(checkpoint: str | Path, config: str | Path | None = None, search_size: 
     state = read_state_dict(checkpoint)
     channels = [int(require_tensor(state, f"backbone.conv{i}.0.weight", f"checkpoint {where}", 4).shape[0])
                 for i in range(1, 6)]
-    try:
-        backbone = AlexNet(channels=channels, groups=2, bn_eps=BN_EPS)
-    except ValueError as exc:
-        raise WeightImportError(f"checkpoint {where}: conv widths {channels} do not fit AlexNetV1 "
-                                f"(grouped convs need even widths): {exc}") from exc
-    model = SiamFC(backbone, XCorr(out_scale=out_scale, learn_bias=False))
+
+    def build() -> SiamFC:
+        try:
+            backbone = AlexNet(channels=channels, groups=2, bn_eps=BN_EPS)
+        except ValueError as exc:
+            raise WeightImportError(f"checkpoint {where}: conv widths {channels} do not fit AlexNetV1 "
+                                    f"(grouped convs need even widths): {exc}") from exc
+        return SiamFC(backbone, XCorr(out_scale=out_scale, learn_bias=False))
+
+    # The widths come from the file: measure the network they describe before allocating it.
+    model = build_checked(build, f"checkpoint {where}", file_values(state.values()), error=WeightImportError)
     load_renamed(model, state, KEY_MODULES, where, "siamfc-pytorch's Net(AlexNetV1(), SiamFC())")
     spec = ExportSpec(family="siamfc", exemplar_size=EXEMPLAR_SIZE,
                       search_size=int(search_size or INSTANCE_SIZE), context=CONTEXT,

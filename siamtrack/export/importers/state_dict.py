@@ -46,7 +46,9 @@ def read_state_dict(path: str | Path) -> dict[str, torch.Tensor]:
     Raises:
         WeightImportError: naming the file, when it is missing, unreadable, holds
             pickled objects (e.g. a whole ``nn.Module`` saved with ``torch.save(net)``),
-            or is not a mapping of names to tensors (the offending key is named).
+            is not a mapping of names to tensors (the offending key is named), or
+            holds a tensor claiming more values than the file stores (a stride-0 or
+            expanded view: its widths would size a network far beyond the file).
     """
     try:
         return _read_weights(path, what="checkpoint")
