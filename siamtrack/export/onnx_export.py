@@ -21,7 +21,7 @@ import torch
 from torch import nn
 
 import siamtrack
-from siamtrack.export.parity import ParityReport, as_tuple, check_parity
+from siamtrack.export.parity import ParityReport, as_tuple, check_parity, check_tolerance
 from siamtrack.export.staging import staged_bundle
 from siamtrack.export.torch_backend import torch_tracker
 from siamtrack.runtime.bundle import FORMAT_VERSION, BundleError, BundleMeta, FileEntry, sha256_file
@@ -298,6 +298,7 @@ def export_bundle(model: nn.Module, spec: ExportSpec, output: str | Path,
             or either side returns a non-finite value (nothing written).
         Exception: whatever ``finish`` raises (nothing written).
     """
+    check_tolerance(spec.tolerance)  # before anything is traced or written
     model = model.eval().to("cpu", memory_format=torch.contiguous_format)
     sig = signature_for(model, spec)
     meta = check_runtime_meta(model, build_meta(model, spec, sig))

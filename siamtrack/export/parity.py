@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import onnxruntime as ort
@@ -63,6 +65,19 @@ def _compare(name: str, ref: np.ndarray, got: np.ndarray) -> ParityCase:
     return ParityCase(name, diff, diff / scale)
 
 
+def check_tolerance(tolerance: Any) -> float:
+    """``tolerance`` as a float if it is a finite number >= 0, else :class:`ParityError` naming it.
+
+    ``nan`` would pass every comparison (``diff > nan`` is false) and ``inf`` or a
+    negative bound means no check or none that can pass, so they are refused.
+    """
+    if isinstance(tolerance, bool) or not isinstance(tolerance, (int, float)) or not math.isfinite(tolerance) \
+            or tolerance < 0:
+        raise ParityError(f"tolerance={tolerance!r} must be a finite number >= 0 (the parity bound relative to "
+                          "the output's max |value|, default 1e-4); nothing was exported")
+    return float(tolerance)
+
+
 def check_parity(model: nn.Module, bundle_dir: str | Path, meta: BundleMeta, tolerance: float = 1e-4,
                  real_pair: tuple[np.ndarray, np.ndarray] | None = None, seed: int = 0) -> ParityReport:
     """Compare onnxruntime and PyTorch on random inputs and on a real pair, for N = 1 and 3.
@@ -74,8 +89,9 @@ def check_parity(model: nn.Module, bundle_dir: str | Path, meta: BundleMeta, tol
     Raises:
         ParityError: when any relative difference exceeds ``tolerance``, or
             any output of either side (template or search graph) is NaN/inf,
-            naming that output.
+            naming that output; for a ``tolerance`` that is not a finite number >= 0.
     """
+    tolerance = check_tolerance(tolerance)
     bundle_dir = Path(bundle_dir)
     tpl = ort.InferenceSession(str(bundle_dir / "template.onnx"), providers=["CPUExecutionProvider"])
     sea = ort.InferenceSession(str(bundle_dir / "search.onnx"), providers=["CPUExecutionProvider"])
