@@ -19,6 +19,7 @@ import cv2
 import numpy as np
 
 __all__ = [
+    "MAX_COORDINATE",
     "validate_box",
     "box_center",
     "context_sizes",
@@ -26,6 +27,11 @@ __all__ = [
     "image_to_crop",
     "iou_xywh",
 ]
+
+
+#: Largest |coordinate| of a box, in pixels: beyond any frame (a gigapixel image is 10^5 wide), so a value
+#: past it is a typo or an attack (1e30 overflows cv2's drawing; 1e300 prints 300-digit errors).
+MAX_COORDINATE = 1e6
 
 
 def validate_box(box, what: str = "box") -> np.ndarray:
@@ -39,14 +45,17 @@ def validate_box(box, what: str = "box") -> np.ndarray:
         ``[4]`` float64 array.
 
     Raises:
-        ValueError: if the box does not have four finite numbers or its width
-            or height is not positive.
+        ValueError: if the box does not have four finite numbers within
+            ``±MAX_COORDINATE`` pixels or its width or height is not positive.
     """
     arr = np.asarray(box, dtype=np.float64).reshape(-1)
     if arr.shape != (4,):
         raise ValueError(f"{what} must be 4 numbers (x, y, w, h), got shape {np.shape(box)}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{what} must be finite, got {arr.tolist()}")
+    if np.abs(arr).max() > MAX_COORDINATE:
+        raise ValueError(f"{what} {arr.tolist()} has a value beyond ±{MAX_COORDINATE:g} pixels; give it in pixels "
+                         "of the frame")
     if arr[2] <= 0 or arr[3] <= 0:
         raise ValueError(f"{what} must have positive width and height, got w={arr[2]}, h={arr[3]}")
     return arr

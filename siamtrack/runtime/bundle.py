@@ -42,6 +42,8 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
+from siamtrack.runtime.onnx_external import OnnxFormatError, external_tensors
+
 __all__ = [
     "FORMAT_VERSION",
     "BUNDLE_FILE",
@@ -68,6 +70,9 @@ __all__ = [
     "geometry_values",
     "check_session_shapes",
     "check_output_shape",
+    "INPUT_KEYS",
+    "MAX_SIDE",
+    "PREVIOUS_MARK",
 ]
 
 #: Newest bundle format this runtime understands.
@@ -75,6 +80,10 @@ FORMAT_VERSION = 1
 
 #: Name of the metadata file inside a bundle folder.
 BUNDLE_FILE = "bundle.json"
+
+#: ``.<name><PREVIOUS_MARK>*``: where an export moves the bundle ``<name>`` aside for a moment when the file
+#: system cannot exchange two folders atomically (:mod:`siamtrack.export.staging`).
+PREVIOUS_MARK = ".previous-"
 
 #: Dotted keys every bundle must carry, whatever its head type. Head-specific
 #: keys (e.g. ``head.response_output``) are checked by the parser of that head type.
@@ -105,6 +114,10 @@ REQUIRED_KEYS = (
 HEAD_PARAMS: dict[str, Callable[[Mapping[str, Any], str], Any]] = {}
 
 _CHUNK = 1 << 20
+
+#: Largest crop side, stride and response side a bundle may give (published crops: 127 to 287), so that
+#: a bundle.json cannot make each frame's crops cost gigabytes.
+MAX_SIDE = 1024
 
 
 class BundleError(ValueError):
@@ -184,8 +197,8 @@ def _jsonable(value: Any) -> bool:
 
 
 def get_int(meta: Mapping[str, Any], dotted: str, where: str = "bundle.json", minimum: int | None = None,
-            default: Any = _MISSING) -> int:
-    """A JSON integer at ``dotted`` (``true``, ``2.7`` and ``"3"`` are refused), ``>= minimum``.
+            default: Any = _MISSING, maximum: int | None = None) -> int:
+    """A JSON integer at ``dotted`` (``true``, ``2.7`` and ``"3"`` are refused) in ``[minimum, maximum]``.
 
     Args:
         meta: Parsed bundle metadata.
@@ -193,15 +206,18 @@ def get_int(meta: Mapping[str, Any], dotted: str, where: str = "bundle.json", mi
         where: What to name in errors.
         minimum: Smallest allowed value.
         default: Returned when the key is absent (omit to make the key required).
+        maximum: Largest allowed value (a bound on what the value makes the runtime allocate).
 
     Raises:
-        BundleError: naming the key, for a missing key, another type or a value below ``minimum``.
+        BundleError: naming the key, for a missing key, another type or a value out of range.
     """
     value, present = _lookup(meta, dotted, where, default)
     if not present:
         return value
     if type(value) is not int:
         raise _bad(where, dotted, "an integer", value)
+    if maximum is not None and (value > maximum or (minimum is not None and value < minimum)):
+        raise _bad(where, dotted, f"an integer in [{minimum if minimum is not None else '-inf'}, {maximum}]", value)
     if minimum is not None and value < minimum:
         raise _bad(where, dotted, f"an integer >= {minimum}", value)
     return value
@@ -283,7 +299,7 @@ def register_head(head_type: str, parse: Callable[[Mapping[str, Any], str], Any]
 
 
 def geometry_values(meta: Mapping[str, Any], where: str = "bundle.json") -> dict[str, Any]:
-    """The ``geometry`` block, strictly typed: sides, stride and response size integers >= 1, context > 0.
+    """The ``geometry`` block, strictly typed: sides, stride and response size integers in [1, 1024], context > 0.
 
     Returns:
         ``{"exemplar_size", "search_size", "total_stride", "response_size": int, "context": float}``.
@@ -292,7 +308,7 @@ def geometry_values(meta: Mapping[str, Any], where: str = "bundle.json") -> dict
         BundleError: naming the key, for a missing key, a wrong type, an out-of-range value or a
             search side smaller than the exemplar side.
     """
-    values: dict[str, Any] = {key: get_int(meta, f"geometry.{key}", where, minimum=1)
+    values: dict[str, Any] = {key: get_int(meta, f"geometry.{key}", where, minimum=1, maximum=MAX_SIDE)
                               for key in ("exemplar_size", "search_size", "total_stride", "response_size")}
     values["context"] = get_float(meta, "geometry.context", where, low=0.0, low_open=True)
     if values["search_size"] < values["exemplar_size"]:
@@ -482,6 +498,10 @@ class InputSpec:
     def to_dict(self) -> dict[str, Any]:
         """The stored JSON object."""
         return _present([(k, getattr(self, k)) for k in self._KEYS], self.extra)
+
+
+#: The keys of ``bundle.json``'s ``input`` block (and of a training config's ``model.input``).
+INPUT_KEYS = InputSpec._KEYS
 
 
 @dataclass(frozen=True)
@@ -768,6 +788,24 @@ def _check_files(meta: BundleMeta, bundle_dir: Path, where: str) -> None:
             raise BundleError(f"bundle file '{entry.path}' (files.{key}) in {bundle_dir} was "
                               f"modified: sha256 {actual} != {entry.sha256} recorded in "
                               f"{BUNDLE_FILE}; re-export the bundle")
+        if path.suffix == ".onnx":
+            _refuse_external_data(path, entry.path, key, bundle_dir)
+
+
+def _refuse_external_data(path: Path, name: str, key: str, bundle_dir: Path) -> None:
+    """A listed ONNX graph must hold all its tensors: data in other files is covered by no hash."""
+    try:
+        external = external_tensors(path)
+    except OnnxFormatError as err:
+        raise BundleError(f"bundle file '{name}' (files.{key}) in {bundle_dir} is not a valid ONNX model "
+                          f"({err}); re-export the bundle") from err
+    if external:
+        tensor, location = external[0]
+        raise BundleError(
+            f"bundle file '{name}' (files.{key}) in {bundle_dir} keeps {len(external)} tensor(s) in external "
+            f"data files (e.g. {tensor!r} in {location or '?'!r}), which the hashes in {BUNDLE_FILE} do not "
+            "cover; siamtrack loads only self-contained graphs: save the model with its tensors inside "
+            "(onnx.save_model(model, path, save_as_external_data=False)) and re-export the bundle")
 
 
 def load_bundle_meta(bundle_dir: str | Path, verify_files: bool = True) -> BundleMeta:
@@ -781,24 +819,33 @@ def load_bundle_meta(bundle_dir: str | Path, verify_files: bool = True) -> Bundl
         The :class:`BundleMeta`; ``.to_dict()`` is the stored JSON.
 
     Raises:
-        BundleError: if the folder or ``bundle.json`` is missing or not JSON,
-            :meth:`BundleMeta.from_dict` refuses it, or a listed file lies
-            outside the folder, is missing or its SHA-256 differs (the file is named).
+        BundleError: if the folder or ``bundle.json`` is missing or not JSON (or
+            nested too deeply to read), :meth:`BundleMeta.from_dict` refuses it, or a
+            listed file lies outside the folder, is missing, its SHA-256 differs
+            or, for an ONNX graph, it keeps tensors in external data files that
+            no hash covers (the file is named).
     """
     bundle_dir = Path(bundle_dir)
     if bundle_dir.name == BUNDLE_FILE and bundle_dir.is_file():
         bundle_dir = bundle_dir.parent
     meta_path = bundle_dir / BUNDLE_FILE
     if not bundle_dir.is_dir():
-        raise BundleError(f"bundle folder {bundle_dir} does not exist")
+        aside = sorted(bundle_dir.parent.glob(f".{bundle_dir.name}{PREVIOUS_MARK}*"))
+        hint = (f"; an interrupted export left the previous bundle in {aside[0]}: export again (that moves it "
+                f"back first) or rename it to {bundle_dir.name}") if aside else ""
+        raise BundleError(f"bundle folder {bundle_dir} does not exist{hint}")
     if not meta_path.is_file():
         raise BundleError(f"{bundle_dir} is not a bundle: {BUNDLE_FILE} not found")
     where = str(meta_path)
     try:
         raw = json.loads(meta_path.read_text(encoding="utf-8"))
+        meta = BundleMeta.from_dict(raw, where)  # copies every block: as deep as the JSON
     except json.JSONDecodeError as err:
         raise BundleError(f"{where} is not valid JSON: {err}") from err
-    meta = BundleMeta.from_dict(raw, where)
+    except UnicodeDecodeError as err:
+        raise BundleError(f"{where} is not UTF-8 text (byte {err.start}: {err.reason})") from err
+    except RecursionError as err:  # e.g. [[[[...]]]] 100000 deep: no bundle.json looks like that
+        raise BundleError(f"{where} is nested too deeply to be a bundle.json") from err
     if verify_files:
         _check_files(meta, bundle_dir, where)
     return meta

@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
 from siamtrack.geometry import context_sizes, crop_square
 from siamtrack.runtime.backends import Backend
@@ -87,6 +87,15 @@ class ScoreMapParams(SiameseParams):
     max_scale: float = 5.0
     subpixel: bool = False
 
+    TRACKER_KEYS: ClassVar[tuple[str, ...]] = SiameseParams.TRACKER_KEYS + (
+        "scale_num", "scale_step", "scale_penalty", "scale_lr", "window_influence", "response_up", "min_scale",
+        "max_scale", "subpixel")
+    #: Upper bounds, so that a bundle.json cannot make a frame cost gigabytes: at most this many scales
+    #: (published: 3 or 5), this upsampling (16) and an upsampled map of this side (17 · 16 = 272).
+    MAX_SCALES: ClassVar[int] = 15
+    MAX_RESPONSE_UP: ClassVar[int] = 64
+    MAX_UPSAMPLED: ClassVar[int] = 2048
+
     @classmethod
     def from_meta(cls, meta: Mapping[str, Any], where: str = "bundle.json") -> "ScoreMapParams":
         """Read the parameters, strictly typed and range-checked (run once when a bundle is loaded or exported).
@@ -104,17 +113,22 @@ class ScoreMapParams(SiameseParams):
         params = cls(
             **shared,
             response_output=get_str(meta, "head.response_output", where),
-            scale_num=get_int(meta, "tracker.scale_num", where, minimum=1),
+            scale_num=get_int(meta, "tracker.scale_num", where, minimum=1, maximum=cls.MAX_SCALES),
             scale_step=get_float(meta, "tracker.scale_step", where, low=0.0, low_open=True),
             scale_penalty=get_float(meta, "tracker.scale_penalty", where, low=0.0, high=1.0, low_open=True),
             scale_lr=get_float(meta, "tracker.scale_lr", where, low=0.0, high=1.0),
             window_influence=get_float(meta, "tracker.window_influence", where, low=0.0, high=1.0),
-            response_up=get_int(meta, "tracker.response_up", where, minimum=1),
+            response_up=get_int(meta, "tracker.response_up", where, minimum=1, maximum=cls.MAX_RESPONSE_UP),
             min_scale=get_float(meta, "tracker.min_scale", where, low=0.0, high=1.0, low_open=True,
                                 default=cls.min_scale),
             max_scale=get_float(meta, "tracker.max_scale", where, low=1.0, default=cls.max_scale),
             subpixel=get_bool(meta, "tracker.subpixel", where, default=cls.subpixel),
         )
+        upsampled = params.response_size * params.response_up
+        if upsampled > cls.MAX_UPSAMPLED:
+            raise BundleError(f"{where}: tracker.response_up={params.response_up} with geometry.response_size="
+                              f"{params.response_size} gives a {upsampled}x{upsampled} upsampled map; at most "
+                              f"{cls.MAX_UPSAMPLED} is read (17x17 upsampled 16 times is published)")
         if params.scale_num % 2 == 0:
             raise BundleError(f"{where}: tracker.scale_num must be an odd integer >= 1 (a central, unpenalised "
                               f"scale), got {params.scale_num}")

@@ -30,9 +30,10 @@ class OrtBackend:
             the calling thread (see ``__init__``).
 
     Raises:
-        BundleError: if the graphs' input names or fixed shapes do not match the
-            metadata or a search input can be fed from neither the crops nor the
-            template outputs.
+        BundleError: if onnxruntime cannot load a graph (a custom operator, a
+            corrupt file: one line naming it), the graphs' input names or fixed
+            shapes do not match the metadata or a search input can be fed from
+            neither the crops nor the template outputs.
     """
 
     def __init__(self, bundle_dir: str | Path, meta: BundleMeta, providers: Sequence[str] | None = None,
@@ -78,7 +79,13 @@ class OrtBackend:
     def _session(bundle_dir: Path, meta: BundleMeta, graph: str, options: ort.SessionOptions,
                  providers: list[str]) -> ort.InferenceSession:
         path = bundle_dir / meta.files[graph].path
-        return ort.InferenceSession(str(path), sess_options=options, providers=providers)
+        try:
+            return ort.InferenceSession(str(path), sess_options=options, providers=providers)
+        except Exception as exc:  # onnxruntime's pybind errors (Fail, InvalidGraph, NoSuchFile, ...) share no base
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise BundleError(f"onnxruntime cannot load {path} (files.{graph} of {bundle_dir / BUNDLE_FILE}): "
+                              f"{type(exc).__name__}: {first[:300]}; re-export the bundle, or check the "
+                              f"providers {providers}") from exc
 
     def template(self, exemplar: np.ndarray) -> dict[str, np.ndarray]:
         """See :meth:`siamtrack.runtime.backends.Backend.template`."""
