@@ -14,10 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from siamtrack.geometry import MAX_COORDINATE
 from siamtrack.image_files import IMAGE_SUFFIXES, list_image_files
 
-__all__ = ["AnnotationError", "LoadReport", "split_fields", "parse_boxes", "read_label_file", "read_flag_file",
-           "check_count", "require_frames"]
+__all__ = ["AnnotationError", "LoadReport", "split_fields", "read_text", "parse_boxes", "read_label_file",
+           "read_flag_file", "check_count", "require_frames"]
 
 _SEPARATORS = re.compile(r"[,\s]+")
 
@@ -64,6 +65,23 @@ def split_fields(text: str) -> list[str]:
     return [f for f in _SEPARATORS.split(text.strip()) if f]
 
 
+def read_text(path: str | Path) -> str:
+    """An annotation or list file's text, which must be UTF-8 (ASCII is).
+
+    Raises:
+        AnnotationError: naming the file and the 1-based line of the first byte that is not UTF-8
+            (e.g. a Latin-1 ``é``), and what to do.
+    """
+    path = Path(path)
+    data = path.read_bytes()
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = data.count(b"\n", 0, err.start) + 1
+        raise AnnotationError(f"{path}: line {line}: byte {data[err.start]:#04x} is not UTF-8 text ({err.reason}); "
+                              "save the file as UTF-8 (e.g. iconv -f latin1 -t utf-8)") from None
+
+
 def parse_boxes(path: str | Path, allow_polygon: bool = False) -> np.ndarray:
     """Parse a box-per-line annotation file.
 
@@ -78,14 +96,15 @@ def parse_boxes(path: str | Path, allow_polygon: bool = False) -> np.ndarray:
 
     Raises:
         AnnotationError: naming the file and 1-based line of a malformed
-            entry (field count, non-numeric value, negative size).
+            entry (field count, non-numeric, non-finite or absurd value beyond
+            ``±MAX_COORDINATE`` pixels, negative size) or text that is not UTF-8.
         FileNotFoundError: if the file is missing.
     """
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"annotation file not found: {path}")
     rows = []
-    for lineno, line in enumerate(path.read_text().splitlines(), start=1):
+    for lineno, line in enumerate(read_text(path).splitlines(), start=1):
         text = line.strip()
         if not text:
             continue
@@ -103,6 +122,9 @@ def parse_boxes(path: str | Path, allow_polygon: bool = False) -> np.ndarray:
             continue
         if not np.isfinite(values).all():
             raise AnnotationError(f"{path}: line {lineno}: non-finite value in {line!r}")
+        if np.abs(values).max() > MAX_COORDINATE:
+            raise AnnotationError(f"{path}: line {lineno}: value {np.abs(values).max():g} lies beyond "
+                                  f"±{MAX_COORDINATE:g} pixels in {line[:80]!r}; no frame is that large")
         if n == 4:
             box = values
         else:
@@ -131,7 +153,7 @@ def read_label_file(path: str | Path, count: int, lo: int, hi: int) -> np.ndarra
     """
     path = Path(path)
     values = []
-    for lineno, line in enumerate(path.read_text().splitlines(), start=1):
+    for lineno, line in enumerate(read_text(path).splitlines(), start=1):
         text = line.strip()
         if not text:
             continue
@@ -167,7 +189,7 @@ def read_flag_file(path: str | Path, count: int) -> np.ndarray:
     """
     path = Path(path)
     flags: list[bool] = []
-    for lineno, line in enumerate(path.read_text().splitlines(), start=1):
+    for lineno, line in enumerate(read_text(path).splitlines(), start=1):
         text = line.strip()
         if not text:
             continue

@@ -29,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from siamtrack.data.readers.common import LoadReport, check_count, parse_boxes, require_frames, split_fields
+from siamtrack.data.readers.common import (LoadReport, check_count, parse_boxes, read_text, require_frames,
+                                           split_fields)
 from siamtrack.data.registry import register_reader
 from siamtrack.data.sequence import Sequence
 
@@ -80,7 +81,7 @@ def load_folders(root: str | Path, layout: str = "otb", report: LoadReport | Non
         report.frames += len(frames)
         report.absent += int(np.isnan(boxes[:, 0]).sum())
         tags = folder / ATTRIBUTES_FILE
-        attributes = tuple(split_fields(tags.read_text())) if tags.is_file() else ()
+        attributes = tuple(split_fields(read_text(tags))) if tags.is_file() else ()
         sequences.append(Sequence(name=folder.name, boxes=boxes, attributes=attributes,
                                   frame_paths=[str(p) for p in frames]))
     if not sequences:
@@ -115,7 +116,7 @@ def load_attributes(path: str | Path) -> dict[str, tuple[str, ...]]:
         ValueError: naming the file for malformed JSON.
     """
     path = Path(path)
-    text = path.read_text()
+    text = read_text(path)
     if text.lstrip().startswith("{"):
         try:
             data = json.loads(text)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from siamtrack.data.readers.common import LoadReport, check_count, parse_boxes, read_label_file
+from siamtrack.data.readers.common import LoadReport, check_count, parse_boxes, read_label_file, read_text
 from siamtrack.data.registry import register_reader
 from siamtrack.data.sequence import Sequence
 from siamtrack.image_files import list_image_files
@@ -50,7 +50,7 @@ def load_got10k(root: str | Path, split: str = "train", min_cover: int = 1,
         raise FileNotFoundError(f"GOT-10k split folder not found: {root / split}")
     list_file = base / "list.txt"
     if list_file.is_file():
-        names = [n.strip() for n in list_file.read_text().splitlines() if n.strip()]
+        names = [n.strip() for n in read_text(list_file).splitlines() if n.strip()]
         folders = [base / n for n in names]
     else:
         folders = sorted(p.parent for p in base.glob("*/groundtruth.txt"))

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from siamtrack.data.readers.common import LoadReport, check_count, parse_boxes, read_flag_file, require_frames
+from siamtrack.data.readers.common import (LoadReport, check_count, parse_boxes, read_flag_file, read_text,
+                                           require_frames)
 from siamtrack.data.registry import register_reader
 from siamtrack.data.sequence import Sequence
 from siamtrack.image_files import natural_key
@@ -29,7 +30,7 @@ def _lasot_names(root: Path, split: str, found: dict[str, Path], report: LoadRep
     own = root / LASOT_SPLIT_FILES[split]
     other = root / LASOT_SPLIT_FILES["test" if split == "train" else "train"]
     if own.is_file():
-        listed = list(dict.fromkeys(n.strip() for n in own.read_text().splitlines() if n.strip()))
+        listed = list(dict.fromkeys(n.strip() for n in read_text(own).splitlines() if n.strip()))
         names = [n for n in listed if n in found]
         if not names:
             raise FileNotFoundError(f"{own}: none of its {len(listed)} sequences is under {root}/<class>/<seq>/")
@@ -39,7 +40,7 @@ def _lasot_names(root: Path, split: str, found: dict[str, Path], report: LoadRep
                                 f"{', '.join(missing[:3])}), skipped")
         return names
     if other.is_file():
-        excluded = {n.strip() for n in other.read_text().splitlines() if n.strip()}
+        excluded = {n.strip() for n in read_text(other).splitlines() if n.strip()}
         names = [n for n in found if n not in excluded]
         report.notes.append(f"no {own.name}: split={split} uses the {len(names)} sequences not in {other.name}")
         if not names:
