@@ -21,9 +21,26 @@ from typing import Any
 
 from siamtrack.eval.bundles import apply_tracker_overrides
 from siamtrack.export.staging import staged_bundle
-from siamtrack.runtime.bundle import BundleMeta, load_bundle_meta
+from siamtrack.runtime.bundle import BundleError, BundleMeta, load_bundle_meta
 
 __all__ = ["retune_bundle"]
+
+
+def _previous_retune(meta: BundleMeta, bundle: Path) -> Mapping[str, Any]:
+    """``source.retuned`` of a bundle retuned before (empty if not), checked to be the record this module writes.
+
+    Raises:
+        BundleError: naming the key, when it or its ``tracker_before`` / ``overrides`` is not a JSON object.
+    """
+    previous = (meta.source or {}).get("retuned", {})
+    where = bundle / "bundle.json"
+    if not isinstance(previous, Mapping):
+        raise BundleError(f"{where}: source.retuned must be an object (as siamtrack-export bundle= writes it), "
+                          f"got a JSON {type(previous).__name__}; remove it or re-export the bundle")
+    for key in ("tracker_before", "overrides"):
+        if key in previous and not isinstance(previous[key], Mapping):
+            raise BundleError(f"{where}: source.retuned.{key} must be an object, got {previous[key]!r}")
+    return previous
 
 
 def retune_bundle(bundle: str | Path, output: str | Path, overrides: Mapping[str, Any],
@@ -51,8 +68,8 @@ def retune_bundle(bundle: str | Path, output: str | Path, overrides: Mapping[str
     if not overrides:
         raise ValueError("retuning a bundle needs tracker overrides, e.g. +tracker.window_influence=0.3")
     bundle = Path(bundle)
-    meta = load_bundle_meta(bundle)
-    previous = (meta.source or {}).get("retuned", {})  # retuned before: keep the exported settings as "before"
+    meta = load_bundle_meta(bundle)  # refuses graphs with external data too: no hash would cover it in the copy
+    previous = _previous_retune(meta, bundle)  # retuned before: keep the exported settings as "before"
     retuned = {"tracker_before": previous.get("tracker_before", dict(meta.tracker)),
                "overrides": {**previous.get("overrides", {}), **overrides}}
     tuned = apply_tracker_overrides(meta, overrides, allow_new_keys, where=str(bundle))
