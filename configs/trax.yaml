@@ -8,6 +8,8 @@ multiobject: false   # announce multi-object support: one tracker per initial ob
 name: null           # tracker name announced to the client (null: the bundle folder's name)
 threads: null        # onnxruntime intra-op threads (null: onnxruntime default)
 providers: null      # onnxruntime execution providers, e.g. [CUDAExecutionProvider, CPUExecutionProvider]
+max_message_mb: 256  # a larger client message ends the session (status 1): no TraX frame is that big
+message_timeout_s: 60  # silence in the middle of a client message that ends the session (status 1)
 
 defaults:
   - override hydra/job_logging: none

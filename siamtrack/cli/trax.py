@@ -29,6 +29,11 @@ toolkit's default, or the TCP port in ``TRAX_SOCKET`` (``socket = true`` in
   polygon ends it with status 1 and a one-line message on stderr (also sent to
   the client as the quit reason). stdout carries the protocol only: logging
   goes to stderr.
+- The client's messages reach libtrax only whole (:mod:`siamtrack.cli.trax_guard`):
+  a client that closes the stream or resets the connection in the middle of a
+  message, goes silent in one for ``message_timeout_s`` (60) or sends one
+  larger than ``max_message_mb`` (256) ends the session with status 1 and a
+  one-line reason, where vot-trax's own reader would spin and crash.
 
 Runs on the torch-free runtime (numpy + cv2 + onnxruntime) only.
 """
@@ -44,6 +49,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from siamtrack.cli._hydra import run_hydra
+from siamtrack.cli.trax_guard import open_server
 from siamtrack.geometry import validate_box
 from siamtrack.runtime import BundleError, Tracker, load_bundle_meta, tracker_factory
 
@@ -58,6 +64,10 @@ __all__ = ["TraxInputError", "decode_image", "region_to_box", "serve", "main"]
 log = logging.getLogger("siamtrack.trax")
 
 _USAGE = "usage: siamtrack-trax bundle=/absolute/path/to/exported/<name> [multiobject=true] [threads=1]"
+
+#: The guard's settings (``configs/trax.yaml``): key -> (default, what it is).
+_GUARD_SETTINGS = {"max_message_mb": (256, "largest client message in MiB"),
+                   "message_timeout_s": (60, "longest silence in the middle of a message, in seconds")}
 _INSTALL = "siamtrack-trax needs the vot-trax package: pip install 'siamtrack[trax]' (or pip install 'vot-trax>=4')"
 
 
@@ -215,6 +225,13 @@ def _fail(server, reason: str) -> NoReturn:
     raise SystemExit(message)
 
 
+def _positive(value, key: str, what: str) -> float:
+    """``value`` as a float if it is a finite number > 0, else :class:`SystemExit` naming ``key``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < float("inf"):
+        raise SystemExit(f"siamtrack-trax: error: {key}={value!r} must be a number > 0 ({what})")
+    return float(value)
+
+
 def _serve(cfg) -> None:
     """Hydra task: see the module docstring."""
     missing = sorted(OmegaConf.missing_keys(cfg))
@@ -233,22 +250,27 @@ def _serve(cfg) -> None:
     except ValueError as err:  # BundleError is one
         raise SystemExit(f"siamtrack-trax: error: {err}") from err
 
+    limits = {key: _positive(cfg.get(key, default), key, what) for key, (default, what) in _GUARD_SETTINGS.items()}
     name = cfg.get("name") or bundle.resolve().name
     try:
-        server = trax.server.Server(
-            [trax.Region.RECTANGLE, trax.Region.POLYGON], [trax.Image.PATH, trax.Image.MEMORY, trax.Image.BUFFER],
-            ["color"], tracker_name=name, tracker_family="siamtrack",
+        server, guard = open_server(
+            int(limits["max_message_mb"] * 2 ** 20), limits["message_timeout_s"],
+            region_formats=[trax.Region.RECTANGLE, trax.Region.POLYGON],
+            image_formats=[trax.Image.PATH, trax.Image.MEMORY, trax.Image.BUFFER], image_channels=["color"],
+            tracker_name=name, tracker_family="siamtrack",
             tracker_description=f"siamtrack {meta.family} bundle ({meta.head.type} head)",
             multiobject=bool(cfg.multiobject))
-    except trax.TraxException as err:  # e.g. TRAX_SOCKET names a port nobody listens on
+    except (trax.TraxException, ConnectionError) as err:  # e.g. TRAX_SOCKET names a port nobody listens on
         raise SystemExit(f"siamtrack-trax: error: cannot open the TraX connection: {err}") from err
     log.info("serving bundle %s (%s, %s head) over TraX", bundle, meta.family, meta.head.type)
     try:
         answered = serve(server, make_tracker, multiobject=bool(cfg.multiobject))
-    except trax.TraxException as err:  # the client closed the stream without quit, or broke the protocol
-        _fail(server, f"TraX connection failed: {err}")
+    except trax.TraxException as err:  # the client broke the protocol
+        _fail(server, f"TraX connection failed: {guard.failure or err}")
     except ValueError as err:  # TraxInputError or the tracker refusing the input
         _fail(server, str(err))
+    if guard.failure:  # the guard ended the session: the client left or misbehaved
+        _fail(server, f"TraX connection failed: {guard.failure}")
     log.info("client quit after %d frames", answered)
 
 
