@@ -43,3 +43,7 @@ hydra:
     dir: ${output}   # Hydra's own log and .hydra/ config land next to the results
   job:
     chdir: false
+  callbacks:
+    output_folder:   # output=<a file> fails here in one line, before Hydra creates the folder
+      _target_: siamtrack.cli._hydra.OutputFolderCheck
+      key: output

@@ -13,6 +13,7 @@ from typing import Callable
 
 import hydra
 from hydra.core.config_store import ConfigStore
+from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from siamtrack.configs import CONFIG_DIR, CONFIG_ENV, CONFIG_ORIGIN, CONFIG_PACKAGE, CONFIG_PATH, CONFIG_ROOT
@@ -151,6 +152,30 @@ def _with_app_help(argv: list[str], config_name: str) -> list[str]:
     ConfigStore.instance().store(group="hydra/help", name=name, node=_help_node(prog, config_name),
                                  provider="siamtrack")
     return [argv[0], *args[:at], f"hydra/help={name}", *args[at:]]
+
+
+class OutputFolderCheck(Callback):
+    """Hydra callback: an app whose ``hydra.run.dir`` is its ``output`` setting refuses an output that cannot be
+    a folder (a file, or a path below one) in one ``error:`` line, before Hydra's own ``mkdir`` fails on it.
+
+    Args:
+        key: The app's setting that ``hydra.run.dir`` is made of, named in the message.
+    """
+
+    def __init__(self, key: str = "output") -> None:
+        self.key = key
+
+    def on_run_start(self, config: DictConfig, **kwargs) -> None:
+        run_dir = OmegaConf.select(config, "hydra.run.dir")
+        if not run_dir:
+            return
+        path = Path(str(run_dir))
+        blocking = next((p for p in (path, *path.parents) if p.exists()), None)
+        if blocking is not None and not blocking.is_dir():
+            where = "is a file" if blocking == path else f"lies below the file {blocking}"
+            print(f"error: {self.key}={path} {where}, not a folder; give {self.key}= a folder (created if missing)",
+                  file=sys.stderr)
+            sys.exit(1)
 
 
 def run_hydra(task: Callable, config_name: str) -> None:

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import sys
 from pathlib import Path
 from typing import Callable
 
@@ -54,6 +55,7 @@ from siamtrack.eval.detection import DetectionSettings
 from siamtrack.eval.report import print_table, save_csv, save_json, save_plots
 from siamtrack.eval.runner import Tracker, check_workers, evaluate_trackers
 from siamtrack.eval.vot import VotSettings
+from siamtrack.runtime.bundle import BundleError
 
 log = logging.getLogger(__name__)
 
@@ -207,7 +209,10 @@ def _task_overrides() -> list[str]:
 
 
 def _eval(cfg: DictConfig) -> None:
-    trackers, info = build_trackers_with_info(cfg)  # before loading data: config errors should be cheap
+    try:
+        trackers, info = build_trackers_with_info(cfg)  # before loading data: config errors should be cheap
+    except BundleError as exc:  # a missing, malformed or modified bundle: one line naming it
+        sys.exit(f"error: {exc}")
     workers = check_workers(cfg.workers)
     vot = vot_settings(cfg)
     det = cfg.detection
