@@ -258,8 +258,30 @@ def test_importers_measure_the_described_network_against_the_file(tmp_path):
     assert proc.returncode == 0, proc.stderr
     assert "key 'backbone.conv1.0.weight' claims shape [200000, 3, 11, 11] but the file stores 4 bytes" in proc.stdout
     proc = run_capped(code, "pysot", str(small), str(yaml_path))
-    assert proc.returncode == 0, proc.stderr
-    assert re.search(r"the network it describes holds [\d,]+ values, but the file stores only 34,848", proc.stdout)
+    assert proc.returncode == 0, proc.stderr  # checked key by key on the meta device, nothing allocated
+    assert "does not match pysot's ModelBuilder (alexnetlegacy width_mult 60 + DepthwiseRPN)" in proc.stdout
+    assert "'backbone.features.0.weight' has shape [96, 3, 11, 11], expected [5760, 3, 11, 11]" in proc.stdout
+
+
+def test_tensors_sharing_one_storage_cannot_size_a_network_beyond_the_file(tmp_path):
+    from siamtrack.export.importers import WeightImportError, load_source
+    from test_import_weights import _small_siamfc_pytorch
+
+    _, state = _small_siamfc_pytorch()
+    load_source("siamfc-pytorch", _save_state(tmp_path / "good.pth", state))
+    # Every float tensor a view of one storage: names and shapes are right, the values are not all there.
+    base = torch.zeros(max(v.numel() for v in state.values()))
+    shared = {k: base[:v.numel()].view(v.shape) if v.is_floating_point() else v for k, v in state.items()}
+    path = _save_state(tmp_path / "shared.pth", shared)
+    assert path.stat().st_size < (tmp_path / "good.pth").stat().st_size / 2
+    with pytest.raises(WeightImportError, match=r"shared\.pth: the network it describes holds [\d,]+ values, but the "
+                                                r"file stores only [\d,]+; refusing to build it"):
+        load_source("siamfc-pytorch", path)
+
+
+def _save_state(path: Path, state: dict) -> Path:
+    torch.save(state, path)
+    return path
 
 
 @pytest.mark.parametrize("block, key, value, message", [
@@ -822,3 +844,21 @@ def test_track_output_that_is_a_file_and_a_latin1_annotation_end_in_one_line(tmp
     gt.write_bytes("1,2,3,4\n# Frühling\n".encode("latin-1"))
     with pytest.raises(AnnotationError, match=rf"{re.escape(str(gt))}: line 2: byte 0xfc is not UTF-8 text"):
         parse_boxes(gt)
+
+
+def test_the_guard_hands_libtrax_a_quit_never_the_partial_message_and_stops_a_session_that_hangs(monkeypatch):
+    import time
+
+    import siamtrack.cli.trax_guard as guard_module
+
+    monkeypatch.setattr(guard_module, "GRACE_S", 0.2)
+    chunks = iter([b"@@TRAX:quit", b""])  # "quit" without its end of line: not a message libtrax may see
+    exits: list[int] = []
+    guard = guard_module.GuardedInput(lambda: next(chunks), lambda timeout: True, 1 << 20, 5.0,
+                                      exit=exits.append).start()
+    assert os.read(guard.read_fd, 100) == guard_module.QUIT
+    deadline = time.monotonic() + 30
+    while not exits and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert exits == [1]  # nobody ended the session within the grace time: the guard does
+    assert guard.failure == "the client closed the connection in the middle of a TraX message (11 bytes of it received)"

@@ -230,7 +230,11 @@ class GuardedInput:
             self.failure = f"the TraX input guard failed: {type(exc).__name__}: {exc}"
         if self.failure is None:
             return
+        # Armed first: handing over the quit may block too (a pipe that libtrax no longer reads).
+        threading.Thread(target=self._backstop, name="trax-guard-backstop", daemon=True).start()
         self._forward(QUIT)
+
+    def _backstop(self) -> None:
         time.sleep(GRACE_S)
         print(f"siamtrack-trax: error: {self.failure} (the session did not end on its own; stopping)",
               file=sys.stderr, flush=True)

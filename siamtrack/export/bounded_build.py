@@ -63,7 +63,8 @@ def _mismatches(shapes: Mapping[str, tuple[int, ...]], expected: Mapping[str, to
 
 def build_checked(build: Callable[[], nn.Module], where: str, values: int,
                   expected: Mapping[str, torch.Tensor] | None = None,
-                  error: type[Exception] = ValueError) -> nn.Module:
+                  error: type[Exception] = ValueError,
+                  check: Callable[[nn.Module], object] | None = None) -> nn.Module:
     """``build()``, after a ``meta``-device dry run showed that the network fits the file.
 
     Args:
@@ -75,6 +76,9 @@ def build_checked(build: Callable[[], nn.Module], where: str, values: int,
         expected: The tensors that will be loaded into it, by ``state_dict`` name; when
             given, their names and shapes must be the network's exactly.
         error: The exception type raised (the caller's own error class).
+        check: A further check of the ``meta`` network before the size is compared, e.g.
+            an importer's key-by-key comparison under its renaming; it raises the caller's
+            own error, so a file of the wrong architecture is named key by key.
 
     Returns:
         The network, built for real (CPU).
@@ -86,6 +90,8 @@ def build_checked(build: Callable[[], nn.Module], where: str, values: int,
     """
     with torch.device("meta"):
         probe = build()
+    if check is not None:
+        check(probe)
     state = probe.state_dict()
     if expected is not None:
         problems = _mismatches({k: tuple(v.shape) for k, v in state.items()}, expected)

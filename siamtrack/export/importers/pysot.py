@@ -59,7 +59,8 @@ import yaml
 from siamtrack.export.importers import pysot_rpnpp
 from siamtrack.export.bounded_build import build_checked, file_values
 from siamtrack.export.importers.base import ImportedModel
-from siamtrack.export.importers.state_dict import WeightImportError, finite_positive, load_renamed, read_state_dict
+from siamtrack.export.importers.state_dict import (WeightImportError, check_renamed, finite_positive, load_renamed,
+                                                   read_state_dict)
 from siamtrack.export.onnx_export import ExportSpec
 from siamtrack.models.backbones.alexnet import AlexNet
 from siamtrack.models.rpn import DepthwiseRPN
@@ -340,13 +341,14 @@ def load(checkpoint: str | Path, config: str | Path | None = None,
         return _load_rpnpp(cfg, checkpoint, where, search_size)
     st = parse_settings(cfg, where, search_size)
     state = read_state_dict(checkpoint)
-    # The config's sizes (width_mult) are measured against the weights the checkpoint stores before allocating.
-    model = build_checked(lambda: build_model(st, where), f"checkpoint {checkpoint} with {where}",
-                          file_values(state.values()), error=WeightImportError)
     modules = [*((f"backbone.{ours}", f"backbone.{theirs}") for ours, theirs in zip(_OURS, BACKBONE_KEYS[st.backbone])),
                *_HEAD_KEYS]
-    load_renamed(model, state, modules, str(checkpoint),
-                 f"pysot's ModelBuilder ({st.backbone} width_mult {st.width_mult:g} + DepthwiseRPN) of {where}")
+    architecture = f"pysot's ModelBuilder ({st.backbone} width_mult {st.width_mult:g} + DepthwiseRPN) of {where}"
+    # The config's sizes (width_mult) are checked against the checkpoint's tensors before the network is allocated.
+    model = build_checked(lambda: build_model(st, where), f"checkpoint {checkpoint} with {where}",
+                          file_values(state.values()), error=WeightImportError,
+                          check=lambda net: check_renamed(net, state, modules, str(checkpoint), architecture))
+    load_renamed(model, state, modules, str(checkpoint), architecture)
     spec = ExportSpec(family="siamrpn", exemplar_size=st.exemplar_size, search_size=st.search_size,
                       context=st.context, input=dict(INPUT), tracker=dict(st.tracker))
     architecture = {"meta_arc": cfg["META_ARC"], "backbone": st.backbone, "width_mult": st.width_mult,

@@ -32,7 +32,7 @@ from typing import Any
 
 from siamtrack.export.bounded_build import build_checked, file_values
 from siamtrack.export.importers.base import ImportedModel
-from siamtrack.export.importers.state_dict import (WeightImportError, finite_positive, load_renamed,
+from siamtrack.export.importers.state_dict import (WeightImportError, check_renamed, finite_positive, load_renamed,
                                                    read_state_dict, require_tensor)
 from siamtrack.export.onnx_export import ExportSpec
 from siamtrack.models.backbones.alexnet import AlexNet
@@ -97,8 +97,10 @@ def load(checkpoint: str | Path, config: str | Path | None = None, search_size: 
         return SiamFC(backbone, XCorr(out_scale=out_scale, learn_bias=False))
 
     # The widths come from the file: measure the network they describe before allocating it.
-    model = build_checked(build, f"checkpoint {where}", file_values(state.values()), error=WeightImportError)
-    load_renamed(model, state, KEY_MODULES, where, "siamfc-pytorch's Net(AlexNetV1(), SiamFC())")
+    architecture = "siamfc-pytorch's Net(AlexNetV1(), SiamFC())"
+    model = build_checked(build, f"checkpoint {where}", file_values(state.values()), error=WeightImportError,
+                          check=lambda net: check_renamed(net, state, KEY_MODULES, where, architecture))
+    load_renamed(model, state, KEY_MODULES, where, architecture)
     spec = ExportSpec(family="siamfc", exemplar_size=EXEMPLAR_SIZE,
                       search_size=int(search_size or INSTANCE_SIZE), context=CONTEXT,
                       input=dict(INPUT), tracker=dict(TRACKER))

@@ -20,7 +20,8 @@ from torch import nn
 from siamtrack.models.pretrained import PretrainedError
 from siamtrack.models.pretrained import read_state_dict as _read_weights
 
-__all__ = ["WeightImportError", "finite_positive", "load_renamed", "read_state_dict", "rename_table", "require_tensor"]
+__all__ = ["WeightImportError", "check_renamed", "finite_positive", "load_renamed", "read_state_dict", "rename_table",
+           "require_tensor"]
 
 #: Shown at most this many names per problem, so a wrong architecture gives a readable message.
 _SHOW = 6
@@ -97,6 +98,37 @@ def rename_table(model: nn.Module, modules: Sequence[tuple[str, str]]) -> dict[s
     return table
 
 
+def check_renamed(model: nn.Module, state: dict[str, torch.Tensor], modules: Sequence[tuple[str, str]],
+                  where: str, architecture: str) -> dict[str, str]:
+    """Check that a peer's keys and shapes are exactly ``model``'s under the renaming; copy nothing.
+
+    ``model`` may live on the ``meta`` device (only its tensors' names and
+    shapes are read), so a peer's file is checked against the network it
+    describes before that network is allocated.
+
+    Returns:
+        The rename table (:func:`rename_table`).
+
+    Raises:
+        WeightImportError: naming the missing, unexpected or mis-shaped keys (in the peer's own names).
+    """
+    table = rename_table(model, modules)
+    target = model.state_dict()
+    missing = [k for k in table if k not in state and not k.endswith("num_batches_tracked")]
+    unexpected = sorted(k for k in state if k not in table)
+    problems = []
+    if missing:
+        problems.append(f"missing key(s) {_names(missing)}")
+    if unexpected:
+        problems.append(f"unexpected key(s) {_names(unexpected)}")
+    for key, ours in table.items():
+        if key in state and state[key].shape != target[ours].shape:
+            problems.append(f"key {key!r} has shape {list(state[key].shape)}, expected {list(target[ours].shape)}")
+    if problems:
+        raise WeightImportError(f"checkpoint {where} does not match {architecture}: " + "; ".join(problems))
+    return table
+
+
 def load_renamed(model: nn.Module, state: dict[str, torch.Tensor], modules: Sequence[tuple[str, str]],
                  where: str, architecture: str) -> None:
     """Copy a peer's tensors into ``model`` under siamtrack's names, checking every key and shape.
@@ -114,23 +146,11 @@ def load_renamed(model: nn.Module, state: dict[str, torch.Tensor], modules: Sequ
         architecture: The peer architecture expected, for the messages.
 
     Raises:
-        WeightImportError: naming the missing, unexpected, mis-shaped or
+        WeightImportError: naming the missing, unexpected, mis-shaped (:func:`check_renamed`) or
             non-finite keys (in the peer's own names).
     """
-    table = rename_table(model, modules)
+    table = check_renamed(model, state, modules, where, architecture)
     target = model.state_dict()
-    missing = [k for k in table if k not in state and not k.endswith("num_batches_tracked")]
-    unexpected = sorted(k for k in state if k not in table)
-    problems = []
-    if missing:
-        problems.append(f"missing key(s) {_names(missing)}")
-    if unexpected:
-        problems.append(f"unexpected key(s) {_names(unexpected)}")
-    for key, ours in table.items():
-        if key in state and state[key].shape != target[ours].shape:
-            problems.append(f"key {key!r} has shape {list(state[key].shape)}, expected {list(target[ours].shape)}")
-    if problems:
-        raise WeightImportError(f"checkpoint {where} does not match {architecture}: " + "; ".join(problems))
     mapped = {}
     for key, ours in table.items():
         if key not in state:  # an absent num_batches_tracked: keep the fresh counter
