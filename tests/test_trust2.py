@@ -203,27 +203,35 @@ def test_a_checkpoint_whose_config_claims_a_wider_network_fails_before_the_netwo
     assert not out.exists()
 
 
-def test_the_network_is_measured_on_the_meta_device_before_it_is_built(narrow_checkpoint, monkeypatch):
+def test_the_network_is_measured_on_the_meta_device_before_it_is_built(narrow_checkpoint):
     # The mechanism, family-agnostic: with the sizes refused, no constructor ran outside the meta device.
-    import siamtrack.models.backbones.alexnet as alexnet
-    from siamtrack.engine.checkpoint import CheckpointError
-    from siamtrack.export.model_io import load_model
+    code = textwrap.dedent("""
+        import sys
+        import siamtrack.models.backbones.alexnet as alexnet
+        from siamtrack.engine.checkpoint import CheckpointError
+        from siamtrack.export.model_io import load_model
 
-    devices = []
-    real_init = alexnet.AlexNet.__init__
+        devices, real_init = [], alexnet.AlexNet.__init__
 
-    def spy(self, *args, **kwargs):
-        real_init(self, *args, **kwargs)
-        devices.append(next(self.parameters()).device.type)
+        def spy(self, *args, **kwargs):
+            real_init(self, *args, **kwargs)
+            devices.append(next(self.parameters()).device.type)
 
-    monkeypatch.setattr(alexnet.AlexNet, "__init__", spy)
-    with pytest.raises(CheckpointError, match=r"does not fit|do not fit"):
-        load_model(narrow_checkpoint)
-    assert devices == ["meta"]
+        alexnet.AlexNet.__init__ = spy
+        try:
+            load_model(sys.argv[1])
+        except CheckpointError as err:
+            print("refused:", err)
+        print("devices:", devices)
+    """)
+    proc = run_capped(code, str(narrow_checkpoint))
+    assert proc.returncode == 0, proc.stderr
+    assert "refused: checkpoint" in proc.stdout and "do not fit" in proc.stdout
+    assert "devices: ['meta']" in proc.stdout
 
 
 def test_tensors_larger_than_their_stored_data_are_refused_before_they_are_read(run_config, tmp_path):
-    from siamtrack.engine.checkpoint import CheckpointError, expanded_tensors, load_checkpoint
+    from siamtrack.engine.checkpoint import expanded_tensors
 
     huge = torch.zeros(1).expand(10 ** 6, 10 ** 6)  # 8 bytes of data read as a 4 TB tensor
     path = tmp_path / "step_00000001.pt"
@@ -231,8 +239,12 @@ def test_tensors_larger_than_their_stored_data_are_refused_before_they_are_read(
     assert path.stat().st_size < 10_000 and torch.load(path, weights_only=True)["modules"]["model"]["w"].shape == (
         10 ** 6, 10 ** 6)
     assert expanded_tensors(torch.load(path, weights_only=True)) == ["modules.model.w"]
-    with pytest.raises(CheckpointError, match=r"claim more values than the file stores .*modules\.model\.w"):
-        load_checkpoint(path)  # before the finiteness check, which would allocate 10^12 booleans
+    # Capped: the finiteness check this must come before would allocate 10^12 booleans.
+    proc = run_capped("import sys\nfrom siamtrack.engine.checkpoint import load_checkpoint\nload_checkpoint(sys.argv[1])",
+                      str(path))
+    assert proc.returncode == 1 and "MemoryError" not in proc.stderr
+    assert re.search(r"CheckpointError: checkpoint .*step_00000001\.pt holds 1 tensor\(s\) that claim more values "
+                     r"than the file stores \(stride-0 or overlapping views, e\.g\. modules\.model\.w\)", proc.stderr)
 
 
 def test_importers_measure_the_described_network_against_the_file(tmp_path):
@@ -294,8 +306,10 @@ def test_bundle_values_that_would_cost_gigabytes_are_refused_naming_the_key(tmp_
     meta = json.loads((bundle / "bundle.json").read_text())
     meta[block][key] = value
     (bundle / "bundle.json").write_text(json.dumps(meta))
-    with pytest.raises(BundleError, match=message):
-        load_tracker(bundle)
+    # Capped: a tracker built with such a value asks for terabytes (response_up) or gigabytes (scale_num).
+    proc = run_capped("import sys\nfrom siamtrack.runtime import load_tracker\nload_tracker(sys.argv[1])", str(bundle))
+    assert proc.returncode == 1 and "MemoryError" not in proc.stderr
+    assert re.search(r"BundleError: .*bundle\.json: " + message, proc.stderr), proc.stderr
 
 
 def test_the_upsampled_map_is_bounded_with_the_response_size():
