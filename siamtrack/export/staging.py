@@ -123,7 +123,7 @@ def _recover(output: Path) -> None:
     previous = sorted(p for p in parent.glob(f".{name}{PREVIOUS_MARK}*") if p.is_dir())
     if previous and not output.exists():
         os.rename(previous[0], output)
-        log.warning(f"note: an interrupted export had moved the bundle {output} aside to {previous[0].name}; "
+        log.warning(f"an interrupted export had moved the bundle {output} aside to {previous[0].name}; "
                     "moved it back")
         previous = previous[1:]
     stale = [p for p in parent.glob(f".{name}{STAGING_MARK}*") if p.is_dir() and _abandoned(p)] + previous
@@ -135,7 +135,7 @@ def _recover(output: Path) -> None:
         if not folder.exists() and _abandoned(folder):
             hold.unlink(missing_ok=True)
     if stale:
-        log.warning(f"note: removed {len(stale)} staging folder(s) left in {parent} by interrupted exports of "
+        log.warning(f"removed {len(stale)} staging folder(s) left in {parent} by interrupted exports of "
                     f"{name} ({', '.join(p.name for p in stale)})")
 
 
