@@ -432,9 +432,10 @@ def test_a_deeply_nested_bundle_json_ends_in_one_line_in_every_app(tmp_path):
     clip.mkdir()
     cv2.imwrite(str(clip / "0.png"), np.zeros((48, 64, 3), np.uint8))
     for app, args in (("track", [f"input={clip}", "box=[1,1,5,5]", f"output={tmp_path / 'out'}"]), ("trax", []),
-                      ("eval", ["baselines=[]", f"output={tmp_path / 'eval'}"])):
-        proc = subprocess.run([PYTHON, "-m", f"siamtrack.cli.{app}", f"bundle={bundle}", *args], cwd=ROOT,
-                              capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+                      ("eval", ["baselines=[]", f"output={tmp_path / 'eval'}"]), ("bench runtime", [])):
+        command = [PYTHON, "-m", f"siamtrack.cli.{app.split()[0]}", *app.split()[1:], f"bundle={bundle}", *args]
+        proc = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120,
+                              stdin=subprocess.DEVNULL)
         assert proc.returncode == 1, (app, proc.stderr)
         assert "Traceback" not in proc.stderr and "RecursionError" not in proc.stderr, (app, proc.stderr)
         assert "nested too deeply to be a bundle.json" in proc.stderr.strip().splitlines()[-1], (app, proc.stderr)

@@ -26,7 +26,7 @@ from siamtrack.bench.report import format_table, write_json
 from siamtrack.data.sequences import render_sequence
 from siamtrack.engine.checkpoint import CheckpointError
 from siamtrack.models.registry import UnsafeConfigError
-from siamtrack.runtime import BundleMeta, load_bundle_meta, load_tracker
+from siamtrack.runtime import BundleError, BundleMeta, load_bundle_meta, load_tracker
 from siamtrack.runtime.loop import run_tracker
 from siamtrack.runtime.siamfc import ScoreMapParams
 
@@ -115,7 +115,10 @@ def bench_runtime(cfg) -> dict[str, Any]:
     if not bundles:
         raise SystemExit("usage: siamtrack-bench runtime bundle=exported/<name> (or bundle=[a,b]) "
                          "[threads=[1,2]] [frames=60] [rounds=3] [checkpoint=<pt>]")
-    metas = {b: load_bundle_meta(b) for b in bundles}
+    try:
+        metas = {b: load_bundle_meta(b) for b in bundles}
+    except BundleError as exc:  # a missing, malformed or modified bundle: one line naming it
+        raise SystemExit(f"error: {exc}") from exc
     first = metas[bundles[0]]
     try:
         model, source, note = _source_model(first.source, opts.checkpoint) if opts.torch else (None, None, None)

@@ -64,11 +64,11 @@ __all__ = ["TraxInputError", "decode_image", "region_to_box", "serve", "main"]
 log = logging.getLogger("siamtrack.trax")
 
 _USAGE = "usage: siamtrack-trax bundle=/absolute/path/to/exported/<name> [multiobject=true] [threads=1]"
+_INSTALL = "siamtrack-trax needs the vot-trax package: pip install 'siamtrack[trax]' (or pip install 'vot-trax>=4')"
 
 #: The guard's settings (``configs/trax.yaml``): key -> (default, what it is).
 _GUARD_SETTINGS = {"max_message_mb": (256, "largest client message in MiB"),
                    "message_timeout_s": (60, "longest silence in the middle of a message, in seconds")}
-_INSTALL = "siamtrack-trax needs the vot-trax package: pip install 'siamtrack[trax]' (or pip install 'vot-trax>=4')"
 
 
 class TraxInputError(ValueError):

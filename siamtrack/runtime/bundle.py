@@ -216,10 +216,12 @@ def get_int(meta: Mapping[str, Any], dotted: str, where: str = "bundle.json", mi
         return value
     if type(value) is not int:
         raise _bad(where, dotted, "an integer", value)
-    if maximum is not None and (value > maximum or (minimum is not None and value < minimum)):
-        raise _bad(where, dotted, f"an integer in [{minimum if minimum is not None else '-inf'}, {maximum}]", value)
-    if minimum is not None and value < minimum:
-        raise _bad(where, dotted, f"an integer >= {minimum}", value)
+    if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
+        if maximum is None:
+            need = f"an integer >= {minimum}"
+        else:
+            need = f"an integer <= {maximum}" if minimum is None else f"an integer in [{minimum}, {maximum}]"
+        raise _bad(where, dotted, need, value)
     return value
 
 

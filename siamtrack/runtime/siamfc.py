@@ -102,7 +102,9 @@ class ScoreMapParams(SiameseParams):
 
         Integers must be JSON integers, floats finite JSON numbers, ``subpixel``
         a JSON boolean; ``scale_num`` odd (the central scale is the unpenalised
-        one), ``scale_penalty`` in ``(0, 1]``, ``window_influence`` and
+        one) and at most :attr:`MAX_SCALES`, ``response_up`` at most
+        :attr:`MAX_RESPONSE_UP` with ``R · response_up <= MAX_UPSAMPLED``,
+        ``scale_penalty`` in ``(0, 1]``, ``window_influence`` and
         ``scale_lr`` in ``[0, 1]``, ``0 < min_scale <= 1 <= max_scale``, and
         the recorded response output ``[N, 1, R, R]`` for ``R = geometry.response_size``.
 
