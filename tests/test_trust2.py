@@ -231,7 +231,7 @@ def test_the_network_is_measured_on_the_meta_device_before_it_is_built(narrow_ch
 
 
 def test_tensors_larger_than_their_stored_data_are_refused_before_they_are_read(run_config, tmp_path):
-    from siamtrack.engine.checkpoint import expanded_tensors
+    from siamtrack.stored_tensors import expanded_tensors
 
     huge = torch.zeros(1).expand(10 ** 6, 10 ** 6)  # 8 bytes of data read as a 4 TB tensor
     path = tmp_path / "step_00000001.pt"
@@ -273,6 +273,32 @@ def test_importers_measure_the_described_network_against_the_file(tmp_path):
     assert proc.returncode == 0, proc.stderr  # checked key by key on the meta device, nothing allocated
     assert "does not match pysot's ModelBuilder (alexnetlegacy width_mult 60 + DepthwiseRPN)" in proc.stdout
     assert "'backbone.features.0.weight' has shape [96, 3, 11, 11], expected [5760, 3, 11, 11]" in proc.stdout
+
+
+def test_a_siamrpnpp_config_claiming_a_wide_backbone_is_measured_before_it_is_built(tmp_path):
+    from siamtrack.models.backbones.pysot_nets import PysotMobileNetV2
+    from test_import_pysot_rpnpp import CASES, YAML
+
+    with torch.device("meta"):  # the channels a consistent config must name for width_mult 60
+        wide = PysotMobileNetV2(width=60, last_layer=7, bn_eval=True, imagenet_input=False)
+    channels = [wide.info(f"layer{i}").channels for i in (3, 5, 7)]
+    config = tmp_path / "config.yaml"
+    config.write_text(YAML.format(**{**CASES["mobilev2"], "adjust_in": channels,
+                                     "kwargs": "        used_layers: [3, 5, 7]\n        width_mult: 60"}))
+    small = tmp_path / "model.pth"
+    torch.save({"backbone.layer0.0.weight": torch.zeros(44, 3, 3, 3)}, small)
+    code = textwrap.dedent("""
+        import sys
+        from siamtrack.export.importers import WeightImportError, load_source
+        try:
+            load_source("pysot", sys.argv[1], config=sys.argv[2])
+        except WeightImportError as err:
+            print(err)
+    """)
+    proc = run_capped(code, str(small), str(config))
+    assert proc.returncode == 0, proc.stderr  # no MemoryError under the cap: nothing of that width was allocated
+    assert "does not match pysot's ModelBuilder (mobilenetv2 + AdjustAllLayer + MultiRPN)" in proc.stdout
+    assert "'backbone.layer0.0.weight' has shape [44, 3, 3, 3], expected [1920, 3, 3, 3]" in proc.stdout
 
 
 def test_tensors_sharing_one_storage_cannot_size_a_network_beyond_the_file(tmp_path):

@@ -19,7 +19,7 @@ from typing import Callable, Iterable, Mapping
 import torch
 from torch import nn
 
-from siamtrack.engine.checkpoint import stored_elements
+from siamtrack.stored_tensors import stored_elements
 
 __all__ = ["build_checked", "file_values"]
 

@@ -34,6 +34,8 @@ from urllib.parse import urlparse
 import torch
 from torch import nn
 
+from siamtrack.stored_tensors import expanded_tensors
+
 __all__ = ["Layout", "PretrainedError", "PretrainedWeights", "load_pretrained", "read_state_dict",
            "resolve_source"]
 
@@ -103,7 +105,8 @@ def read_state_dict(path: str | Path, what: str = "weights file") -> dict[str, t
 
     Raises:
         PretrainedError: naming the file when it is missing, unreadable, holds
-            pickled objects, or is not a mapping of names to tensors.
+            pickled objects, is not a mapping of names to tensors, or holds a
+            tensor claiming more values than the file stores (a stride-0 view).
     """
     path = Path(path)
     if not path.is_file():
@@ -131,6 +134,10 @@ def read_state_dict(path: str | Path, what: str = "weights file") -> dict[str, t
             raise PretrainedError(f"{what} {path}: entry {key!r} is a {type(value).__name__}, not a tensor; "
                                   "expected a state_dict (or {'state_dict': ...})")
         name = key[len("module."):] if key.startswith("module.") else key
+        if expanded_tensors(value):  # before any use of its values, which would allocate its claimed size
+            raise PretrainedError(f"{what} {path}: key {key!r} claims shape {list(value.shape)} but the file "
+                                  f"stores {value.untyped_storage().nbytes()} bytes for it (a stride-0 or "
+                                  "expanded view); a saved state_dict holds each tensor's own values")
         if name in out:
             raise PretrainedError(f"{what} {path}: key {name!r} appears with and without 'module.'")
         out[name] = value

@@ -54,10 +54,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import torch
 import yaml
 
-from siamtrack.export.importers import pysot_rpnpp
 from siamtrack.export.bounded_build import build_checked, file_values
+from siamtrack.export.importers import pysot_rpnpp
 from siamtrack.export.importers.base import ImportedModel
 from siamtrack.export.importers.state_dict import (WeightImportError, check_renamed, finite_positive, load_renamed,
                                                    read_state_dict)
@@ -340,6 +341,8 @@ def load(checkpoint: str | Path, config: str | Path | None = None,
     if cfg["BACKBONE"]["TYPE"] in pysot_rpnpp.BACKBONES:
         return _load_rpnpp(cfg, checkpoint, where, search_size)
     st = parse_settings(cfg, where, search_size)
+    with torch.device("meta"):  # the config's own checks (score-map size) come before the checkpoint is read
+        build_model(st, where)
     state = read_state_dict(checkpoint)
     modules = [*((f"backbone.{ours}", f"backbone.{theirs}") for ours, theirs in zip(_OURS, BACKBONE_KEYS[st.backbone])),
                *_HEAD_KEYS]
@@ -359,14 +362,29 @@ def load(checkpoint: str | Path, config: str | Path | None = None,
 
 
 def _load_rpnpp(cfg: dict[str, Any], checkpoint: str | Path, where: str, search_size: int | None) -> ImportedModel:
-    """:func:`load` for the SiamRPN++ experiments (:mod:`~siamtrack.export.importers.pysot_rpnpp`)."""
-    arch, backbone = pysot_rpnpp.parse_architecture(cfg, where)
+    """:func:`load` for the SiamRPN++ experiments (:mod:`~siamtrack.export.importers.pysot_rpnpp`).
+
+    The config's sizes (``width_mult``) are checked against the checkpoint's tensors on the ``meta``
+    device before the network is allocated (:func:`~siamtrack.export.bounded_build.build_checked`).
+    """
+    with torch.device("meta"):  # parse_architecture builds the backbone it describes: measure it only
+        arch, _ = pysot_rpnpp.parse_architecture(cfg, where)
     common = parse_common(cfg, where, search_size, arch.anchor_num)
-    anchors = AnchorGenerator(common.stride, common.ratios, common.scales, rounding="pysot")
-    model = pysot_rpnpp.build_network(arch, backbone, anchors, common.exemplar_size, common.search_size, where)
-    check_score_size(model, common, where, "set TRACK.BASE_SIZE: 8 as pysot's SiamRPN++ configs do")
-    load_renamed(model, read_state_dict(checkpoint), pysot_rpnpp.key_modules(arch), str(checkpoint),
-                 f"pysot's ModelBuilder ({arch.backbone} + AdjustAllLayer + MultiRPN) of {where}")
+
+    def build() -> SiamRPN:
+        anchors = AnchorGenerator(common.stride, common.ratios, common.scales, rounding="pysot")
+        backbone = pysot_rpnpp.parse_architecture(cfg, where)[1]
+        return pysot_rpnpp.build_network(arch, backbone, anchors, common.exemplar_size, common.search_size, where)
+
+    with torch.device("meta"):  # the config's own checks come before the checkpoint is read
+        check_score_size(build(), common, where, "set TRACK.BASE_SIZE: 8 as pysot's SiamRPN++ configs do")
+    state = read_state_dict(checkpoint)
+    modules = pysot_rpnpp.key_modules(arch)
+    architecture = f"pysot's ModelBuilder ({arch.backbone} + AdjustAllLayer + MultiRPN) of {where}"
+    model = build_checked(build, f"checkpoint {checkpoint} with {where}", file_values(state.values()),
+                          error=WeightImportError,
+                          check=lambda net: check_renamed(net, state, modules, str(checkpoint), architecture))
+    load_renamed(model, state, modules, str(checkpoint), architecture)
     spec = ExportSpec(family=arch.family, exemplar_size=common.exemplar_size, search_size=common.search_size,
                       context=common.context, input=dict(INPUT), tracker=dict(common.tracker))
     architecture = {"meta_arc": cfg["META_ARC"], **arch.describe(), "anchor_num": arch.anchor_num,
