@@ -18,7 +18,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from siamtrack.export.importers import WeightImportError, import_weights
-from test_import_weights import PysotDepthwiseRPN, TOL, real_looking_pair, rel_diff, sessions
+from test_import_weights import PysotDepthwiseRPN, TOL, randomise, real_looking_pair, rel_diff, sessions
 
 
 # ----------------------------------------------------------------------------------------------
@@ -276,43 +276,13 @@ def _pysot_network(case: str) -> nn.Module:
     return net
 
 
-def randomise(net: nn.Module, z: torch.Tensor, x: torch.Tensor, seed: int) -> nn.Module:
-    """Random weights and BN statistics for a deep network that stays well-conditioned in fp32.
-
-    Statistics from one pass over ``(z, x)``, then perturbed. Milder than the
-    AlexNet tests' version: a random 17-block MobileNetV2 with unit BN scales
-    and near-zero variances amplifies fp32 rounding to 20 % of its output
-    (measured against fp64), which no export could match; with BN scales in
-    [0.3, 0.7] and variances of at least 0.01 both pysot networks agree with
-    fp64 to ~4e-7.
-    """
-    gen = torch.Generator().manual_seed(seed)
-    bns = [m for m in net.modules() if isinstance(m, nn.BatchNorm2d)]
-    with torch.no_grad():
-        for p in net.parameters():
-            p.copy_((torch.rand(p.shape, generator=gen) * 2 - 1) * (3.0 / max(p[0].numel(), 1)) ** 0.5)
-        for m in bns:
-            m.reset_running_stats()
-            m.momentum = None  # cumulative average: the statistics of this one pass
-        net.train()
-        net(z, x)
-        for m in bns:
-            m.momentum = 0.1
-            m.weight.copy_(0.3 + 0.4 * torch.rand(m.weight.shape, generator=gen))
-            m.bias.copy_(0.1 * torch.randn(m.bias.shape, generator=gen))
-            m.running_mean.add_(0.2 * torch.randn(m.running_mean.shape, generator=gen) * m.running_var.sqrt())
-            m.running_var.clamp_(min=1e-2).mul_(torch.exp(torch.rand(m.running_var.shape, generator=gen) - 0.5))
-            m.num_batches_tracked.fill_(1000)
-    return net.eval()
-
-
 @pytest.fixture(scope="module", params=sorted(CASES))
 def imported(request, tmp_path_factory):
     case = request.param
     folder = tmp_path_factory.mktemp(case)
     torch.manual_seed(5)
     net = _pysot_network(case).eval()
-    randomise(net, *real_looking_pair(127, 175, rgb=False), seed=5)
+    randomise(net, *real_looking_pair(127, 175, rgb=False), seed=5, deep=True)
     net.eval()
     config = folder / "config.yaml"
     config.write_text(YAML.format(**CASES[case]))

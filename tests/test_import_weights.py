@@ -212,7 +212,7 @@ TRACK:
 
 
 # ----------------------------------------------------------------------------------------------
-def randomise(net: nn.Module, z: torch.Tensor, x: torch.Tensor, seed: int) -> nn.Module:
+def randomise(net: nn.Module, z: torch.Tensor, x: torch.Tensor, seed: int, deep: bool = False) -> nn.Module:
     """Random weights and BN statistics that keep activations alive.
 
     The running statistics come from one pass over ``(z, x)`` and are then
@@ -220,9 +220,17 @@ def randomise(net: nn.Module, z: torch.Tensor, x: torch.Tensor, seed: int) -> nn
     scale that keeps its output at unit size; there the BN ``eps`` (1e-6 in
     siamfc-pytorch, 1e-5 in pysot) changes the output by about 30 %, so an
     importer with the wrong eps fails the comparison.
+
+    ``deep``: for a deep network (pysot's SiamRPN++ backbones), which must stay
+    well-conditioned in fp32: a random 17-block MobileNetV2 with unit BN scales
+    and near-zero variances amplifies fp32 rounding to 20 % of its output
+    (measured against fp64), which no export could match. BN scales in
+    [0.3, 0.7], biases of std 0.1, variances of at least 0.01 and no eps probe
+    keep both pysot networks within ~4e-7 of fp64.
     """
     gen = torch.Generator().manual_seed(seed)
     bns = [m for m in net.modules() if isinstance(m, nn.BatchNorm2d)]
+    low, spread, bias_std, var_floor = (0.3, 0.4, 0.1, 1e-2) if deep else (0.5, 1.0, 0.5, 0.0)
     with torch.no_grad():
         for p in net.parameters():
             p.copy_((torch.rand(p.shape, generator=gen) * 2 - 1) * (3.0 / max(p[0].numel(), 1)) ** 0.5)
@@ -233,12 +241,13 @@ def randomise(net: nn.Module, z: torch.Tensor, x: torch.Tensor, seed: int) -> nn
         net(z, x)
         for m in bns:
             m.momentum = 0.1
-            m.weight.copy_(0.5 + torch.rand(m.weight.shape, generator=gen))
-            m.bias.copy_(0.5 * torch.randn(m.bias.shape, generator=gen))
+            m.weight.copy_(low + spread * torch.rand(m.weight.shape, generator=gen))
+            m.bias.copy_(bias_std * torch.randn(m.bias.shape, generator=gen))
             m.running_mean.add_(0.2 * torch.randn(m.running_mean.shape, generator=gen) * m.running_var.sqrt())
-            m.running_var.mul_(torch.exp(torch.rand(m.running_var.shape, generator=gen) - 0.5))
-            m.weight[0] *= (1e-5 / m.running_var[0]).sqrt()
-            m.running_var[0] = 1e-5
+            m.running_var.clamp_(min=var_floor).mul_(torch.exp(torch.rand(m.running_var.shape, generator=gen) - 0.5))
+            if not deep:
+                m.weight[0] *= (1e-5 / m.running_var[0]).sqrt()
+                m.running_var[0] = 1e-5
             m.num_batches_tracked.fill_(1000)
     return net.eval()
 

@@ -195,26 +195,6 @@ def _refuse_unsupported(cfg: dict[str, Any], where: str) -> None:
 
 
 @dataclass(frozen=True)
-class Settings:
-    """What a pysot config says about the network, anchors and tracker, checked (see :func:`parse_settings`)."""
-
-    backbone: str
-    width_mult: float
-    channels: list[int]
-    anchor_num: int
-    in_channels: int
-    hidden: int
-    stride: int
-    ratios: list[float]
-    scales: list[float]
-    exemplar_size: int
-    search_size: int
-    base_size: int
-    context: float
-    tracker: dict[str, Any]
-
-
-@dataclass(frozen=True)
 class Common:
     """What every pysot SiamRPN config says about anchors, crops and the tracker, checked."""
 
@@ -230,6 +210,17 @@ class Common:
     @property
     def anchor_num(self) -> int:
         return len(self.ratios) * len(self.scales)
+
+
+@dataclass(frozen=True)
+class Settings(Common):
+    """What a pysot AlexNet config says about the network, on top of :class:`Common` (see :func:`parse_settings`)."""
+
+    backbone: str
+    width_mult: float
+    channels: list[int]
+    in_channels: int
+    hidden: int
 
 
 def parse_common(cfg: dict[str, Any], where: str, search_size: int | None, rpn_anchor_num: Any) -> Common:
@@ -287,14 +278,11 @@ def parse_settings(cfg: dict[str, Any], where: str, search_size: int | None = No
         raise WeightImportError(f"pysot config {where}: RPN.KWARGS.in_channels is {rpn['in_channels']}, but the "
                                 f"{cfg['BACKBONE']['TYPE']} backbone (width_mult {width_mult:g}) gives "
                                 f"{channels[-1]} channels")
-    return Settings(
-        backbone=cfg["BACKBONE"]["TYPE"], width_mult=width_mult, channels=channels, anchor_num=common.anchor_num,
-        in_channels=rpn["in_channels"], hidden=rpn["out_channels"], stride=common.stride, ratios=common.ratios,
-        scales=common.scales, exemplar_size=common.exemplar_size, search_size=common.search_size,
-        base_size=common.base_size, context=common.context, tracker=common.tracker)
+    return Settings(**vars(common), backbone=cfg["BACKBONE"]["TYPE"], width_mult=width_mult, channels=channels,
+                    in_channels=rpn["in_channels"], hidden=rpn["out_channels"])
 
 
-def check_score_size(model: SiamRPN, common: Common | Settings, where: str, hint: str) -> None:
+def check_score_size(model: SiamRPN, common: Common, where: str, hint: str) -> None:
     """The network's score map must be pysot's tracker's ``(INSTANCE − EXEMPLAR) // STRIDE + 1 + BASE_SIZE``, odd."""
     z, s = common.exemplar_size, common.search_size
     r = model.response_size(z, s)

@@ -76,6 +76,28 @@ class Backbone(nn.Module):
         """
         raise NotImplementedError
 
+    def run_stages(self, x: torch.Tensor, stages: list[str], layers: tuple[str, ...]) -> dict[str, torch.Tensor]:
+        """Run the submodules ``stages`` in order on ``x``, stopping at the last map asked for.
+
+        For chain networks whose published maps are stage outputs. Args: ``x``
+        the stem's output; ``stages`` submodule paths in execution order (a
+        superset of the published names); ``layers`` the published names wanted.
+
+        Raises:
+            KeyError: for a name ``feature_info`` does not publish.
+        """
+        known = [f.name for f in self.feature_info]
+        unknown = set(layers) - set(known)
+        if unknown:
+            raise KeyError(f"unknown layer(s) {sorted(unknown)}; {type(self).__name__} publishes {known}")
+        out: dict[str, torch.Tensor] = {}
+        last = max(stages.index(name) for name in layers)
+        for name in stages[:last + 1]:
+            x = self.get_submodule(name)(x)
+            if name in layers:
+                out[name] = x
+        return out
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """``[B, 3, H, W]`` → ``[B, out_channels, h, w]``."""
         name = self.feature_info[-1].name

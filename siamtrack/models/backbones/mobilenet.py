@@ -122,17 +122,4 @@ class MobileNetV2(Backbone):
             depthwise.stride, depthwise.dilation, depthwise.padding = (1, 1), (d, d), (d, d)
 
     def forward_intermediates(self, x: torch.Tensor, layers: tuple[str, ...]) -> dict[str, torch.Tensor]:
-        unknown = set(layers) - {f.name for f in self.feature_info}
-        if unknown:
-            raise KeyError(f"unknown layer(s) {sorted(unknown)}; MobileNetV2 publishes "
-                           f"{[f.name for f in self.feature_info]}")
-        wanted = {int(name.split(".")[1]) for name in layers}
-        out: dict[str, torch.Tensor] = {}
-        x = self.input(x)
-        for index, block in enumerate(self.features):
-            x = block(x)
-            if index in wanted:
-                out[f"features.{index}"] = x
-            if index >= max(wanted):
-                break
-        return out
+        return self.run_stages(self.input(x), [f"features.{i}" for i in range(len(self.features))], layers)

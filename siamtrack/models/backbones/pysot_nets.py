@@ -98,17 +98,8 @@ class PysotResNet50(Backbone):
             self.pretrained = load_pretrained(self, pretrained, [_pysot_layout(cut)], strip=("backbone.",))
 
     def forward_intermediates(self, x: torch.Tensor, layers: tuple[str, ...]) -> dict[str, torch.Tensor]:
-        known = [f.name for f in self.feature_info]
-        unknown = set(layers) - set(known)
-        if unknown:
-            raise KeyError(f"unknown layer(s) {sorted(unknown)}; PysotResNet50 publishes {known}")
         x = self.layer1(self.maxpool(self.relu(self.bn1(self.conv1(self.input(x))))))
-        out: dict[str, torch.Tensor] = {}
-        for name in known[:max(known.index(n) for n in layers) + 1]:
-            x = getattr(self, name)(x)
-            if name in layers:
-                out[name] = x
-        return out
+        return self.run_stages(x, [f.name for f in self.feature_info], layers)
 
 
 #: pysot's stride-8 inverted-residual stages (t, c, n, s, dilation).
@@ -223,14 +214,4 @@ class PysotMobileNetV2(Backbone):
                                               strip=("backbone.",))
 
     def forward_intermediates(self, x: torch.Tensor, layers: tuple[str, ...]) -> dict[str, torch.Tensor]:
-        known = [f.name for f in self.feature_info]
-        unknown = set(layers) - set(known)
-        if unknown:
-            raise KeyError(f"unknown layer(s) {sorted(unknown)}; PysotMobileNetV2 publishes {known}")
-        x = self.layer0(self.input(x))
-        out: dict[str, torch.Tensor] = {}
-        for name in known[:max(known.index(n) for n in layers) + 1]:
-            x = getattr(self, name)(x)
-            if name in layers:
-                out[name] = x
-        return out
+        return self.run_stages(self.layer0(self.input(x)), [f.name for f in self.feature_info], layers)

@@ -79,18 +79,8 @@ class ResNet(Backbone):
             self.pretrained = load_pretrained(self, pretrained, [_torchvision_layout(keep)])
 
     def forward_intermediates(self, x: torch.Tensor, layers: tuple[str, ...]) -> dict[str, torch.Tensor]:
-        known = [f.name for f in self.feature_info]
-        unknown = set(layers) - set(known)
-        if unknown:
-            raise KeyError(f"unknown layer(s) {sorted(unknown)}; this ResNet publishes {known}")
-        last = max(known.index(name) for name in layers)
         x = self.maxpool(self.relu(self.bn1(self.conv1(self.input(x)))))
-        out: dict[str, torch.Tensor] = {}
-        for name in known[:last + 1]:
-            x = getattr(self, name)(x)
-            if name in layers:
-                out[name] = x
-        return out
+        return self.run_stages(x, [f.name for f in self.feature_info], layers)
 
 
 def _torchvision_layout(keep: tuple[str, ...]) -> Layout:
