@@ -1,4 +1,4 @@
-# make demo: train the default SiamFC on synthetic pairs, export to ONNX, track a clip, evaluate.
+# make demo: train the demo tracker (pretrained backbone) on synthetic and photo pairs, export to ONNX, track a clip, evaluate.
 # make test: the test suite.
 # make install-check: build the wheel and run it from fresh venvs outside the checkout, with and without torch.
 # make bench: per-frame latency of a bundle under onnxruntime (siamtrack-bench runtime): exported/demo (make demo

@@ -1,4 +1,4 @@
-"""The README's main job: train the demo tracker, export it, track a clip, evaluate on two benchmarks.
+"""The README's main job: train the demo tracker, export it, track a clip, evaluate on three benchmarks.
 
 Steps (each prints what it did):
   1. ``siamtrack-train experiment=demo``: the demo recipe from scratch
@@ -6,13 +6,16 @@ Steps (each prints what it did):
      with the held-out validation metric before and after training;
   2. ``siamtrack-export`` of the trained checkpoint (parity-checked);
   3. ``siamtrack-track`` on a synthetic clip written to disk as frames;
-  4. one-pass evaluation on the synthetic benchmark and on the photo
-     benchmark's ``eval`` split (photographs no training recipe uses): the
-     trained bundle vs template matching (NCC) and OpenCV's MIL, with the
-     per-clip paired bootstrap interval of each difference, plots and JSON.
+  4. one-pass evaluation on the synthetic benchmark, the photo benchmark's
+     ``eval`` split (photographs no training recipe uses) and the real-video
+     benchmark's ``eval`` split (camera footage; ``siamtrack-data fetch
+     realvideo``): the trained bundle vs template matching (NCC) and OpenCV's
+     MIL (and OpenCV's TrackerNano when ``$SIAMTRACK_NANOTRACK_DIR`` names its
+     model folder), with the per-clip paired bootstrap interval of each
+     difference, plots and JSON.
 
 Usage: ``python scripts/demo.py [extra siamtrack-train overrides...]``; ``python scripts/demo.py --evaluate
-BUNDLE`` prints step 4's table for any bundle (e.g. ``exported/siamfc_photo``).
+BUNDLE`` prints step 4's tables for any bundle (e.g. a shipped one under ``exported/``).
 """
 
 from __future__ import annotations
@@ -33,13 +36,18 @@ ROOT = Path(__file__).resolve().parents[1]
 RUN = ROOT / "runs" / "demo"
 EXPORTED = ROOT / "exported"
 OUT = ROOT / "outputs" / "demo"
-#: The two benchmarks of the demo's table (and of ``scripts/learning_curve.py``); seeds never used for tuning.
+#: The benchmarks of the demo's table (and of ``scripts/learning_curve.py``); seeds and splits never used for tuning.
 BENCHMARKS = {
     "synthetic": dict(seed=0, num_sequences=12, length=80),
     "photos": dict(split="eval", seed=0, num_sequences=24, length=50),
+    "realvideo": dict(split="eval"),
 }
 #: The baselines every trained tracker is compared with.
 BASELINES = {"ncc": "ncc template matching", "mil": "opencv mil"}
+#: Environment variable naming NanoTrack v2's model folder (backbone.onnx, head.onnx): OpenCV's TrackerNano is
+#: then measured beside the baselines (a reference trained on real video; never a training signal).
+NANOTRACK_ENV = "SIAMTRACK_NANOTRACK_DIR"
+NANOTRACK = "opencv nanotrack"
 
 
 def cli(module: str, *args: str) -> None:
@@ -52,17 +60,25 @@ def cli(module: str, *args: str) -> None:
 
 def benchmark_sequences(name: str) -> list:
     """The clips of benchmark ``name`` in :data:`BENCHMARKS`."""
+    from siamtrack.data.registry import READERS
     from siamtrack.data.sequences import photo_benchmark, synthetic_benchmark
 
+    if name == "realvideo":
+        return READERS["realvideo"](**BENCHMARKS[name])
     make = {"synthetic": synthetic_benchmark, "photos": photo_benchmark}[name]
     return make(**BENCHMARKS[name])
 
 
 def baseline_factories() -> dict[str, Callable]:
     """Display name -> factory of each baseline in :data:`BASELINES`."""
+    import os
+
     from siamtrack.eval.baselines import make_baseline
 
-    return {label: functools.partial(make_baseline, key) for key, label in BASELINES.items()}
+    factories = {label: functools.partial(make_baseline, key) for key, label in BASELINES.items()}
+    if os.environ.get(NANOTRACK_ENV):
+        factories[NANOTRACK] = functools.partial(make_baseline, "nanotrack", model_dir=os.environ[NANOTRACK_ENV])
+    return factories
 
 
 def per_clip_auc(result) -> np.ndarray:
@@ -71,12 +87,15 @@ def per_clip_auc(result) -> np.ndarray:
 
 
 def paired_lines(results: Mapping, trained: str) -> list[str]:
-    """``trained`` minus each baseline and minus the better baseline, per-clip paired bootstrap 95 % intervals."""
+    """``trained`` minus each baseline and minus the better of NCC and MIL (and minus NanoTrack when measured),
+    per-clip paired bootstrap 95 % intervals."""
     from siamtrack.eval.metrics import paired_bootstrap
 
     mine = per_clip_auc(results[trained])
     others = {name: per_clip_auc(results[name]) for name in BASELINES.values() if name in results}
     best = max(others, key=lambda n: others[n].mean())
+    if NANOTRACK in results:
+        others[NANOTRACK] = per_clip_auc(results[NANOTRACK])
     lines = []
     for name, auc in [*others.items(), (f"better baseline ({best})", others[best])]:
         p = paired_bootstrap(mine, auc)
@@ -86,7 +105,7 @@ def paired_lines(results: Mapping, trained: str) -> list[str]:
 
 
 def evaluate_bundle(bundle: Path, label: str, out: Path, extra: dict | None = None) -> dict:
-    """The demo's table for ``bundle``: both benchmarks, NCC and MIL beside it, paired intervals printed last.
+    """The demo's table for ``bundle``: every benchmark, the baselines beside it, paired intervals printed last.
 
     Writes ``out/<benchmark>/`` (plots, ``results.json``) and returns benchmark -> results.
     """
@@ -113,7 +132,7 @@ def evaluate_bundle(bundle: Path, label: str, out: Path, extra: dict | None = No
 
 def main() -> None:
     log_to_console()  # messages of the library code run here (evaluation), as the apps show them
-    if sys.argv[1:2] == ["--evaluate"]:  # python scripts/demo.py --evaluate BUNDLE: only the two-benchmark table
+    if sys.argv[1:2] == ["--evaluate"]:  # python scripts/demo.py --evaluate BUNDLE: only the evaluation tables
         if len(sys.argv) != 3:
             sys.exit("usage: python scripts/demo.py --evaluate <bundle folder>")
         bundle = Path(sys.argv[2])
