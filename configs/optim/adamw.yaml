@@ -2,8 +2,7 @@
 # Decoupled weight decay on conv/linear weights only, as for SGD; torch's default betas. The demo's
 # optimiser (experiment=demo): a 400-step SiamFC from scratch learns far more with it than with SGD
 # (measurements in configs/experiment/demo.yaml). Not for SiamRPN: a 300-step SiamRPN on a
-# transferred SiamFC backbone reached val top-1 IoU 0.50 with it vs 0.56 with SGD + clip
-# (issue 6 note).
+# transferred SiamFC backbone reached val top-1 IoU 0.50 with it vs 0.56 with SGD + clip.
 _target_: torch.optim.AdamW
 _partial_: true
 lr: 1.0e-3

@@ -1,7 +1,7 @@
 # Slurm through hydra-submitit-launcher (pip install -e ".[cluster]"):
 #   siamtrack-train -m hydra/launcher=slurm hydra.launcher.partition=gpu optim.lr=0.01,0.005
 # One Slurm job per sweep point. For several GPUs per job, launch torchrun inside the job
-# (see README, "Multi-node"); every siamtrack option stays a Hydra override.
+# (docs/training.md, "Several processes, several machines"); every siamtrack option stays a Hydra override.
 defaults:
   - submitit_slurm
 
