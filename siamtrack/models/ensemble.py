@@ -29,6 +29,7 @@ import torch
 from torch import nn
 
 from siamtrack.models.backbones.base import Backbone
+from siamtrack.models.registry import register_part
 from siamtrack.models.siamfc import SiamFC
 
 
@@ -45,6 +46,7 @@ def ensemble_response(similarity: torch.Tensor, dissimilarity: torch.Tensor) -> 
     return torch.tanh(0.5 * similarity) - torch.tanh(0.5 * dissimilarity)
 
 
+@register_part
 class SiamEnsemble(nn.Module):
     """Two Siamese nets whose responses are combined as in eq. 3.7.
 
@@ -132,3 +134,7 @@ class SiamEnsemble(nn.Module):
     def forward(self, z: torch.Tensor, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """``[B, 3, Z, Z]``, ``[B, 3, S, S]`` → ``(combined, SN logits, DN logits)``, each ``[B, 1, R, R]``."""
         return self.search_branch(x, *self.template_branch(z))
+
+
+# configs/model/ensemble.yaml builds SN and DN through the factory, so a stored tree names it too.
+register_part(SiamEnsemble.twins)

@@ -29,6 +29,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from siamtrack.models.backbones.base import Backbone
+from siamtrack.models.registry import register_part
 
 
 def resample_to_grid(response: torch.Tensor, size: int, stride: int, target_stride: int) -> torch.Tensor:
@@ -55,6 +56,7 @@ def resample_to_grid(response: torch.Tensor, size: int, stride: int, target_stri
     return F.interpolate(response, size=(size, size), mode="bilinear", align_corners=True)
 
 
+@register_part
 class SiamFusion(nn.Module):
     """Siamese net with a shallow (stride 4) and a deep (stride 8) response, fused in the graph.
 

@@ -6,6 +6,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from siamtrack.models.registry import register_part
+
 
 def xcorr(kernel: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
     """Cross-correlate each search feature map with its exemplar kernel.
@@ -52,6 +54,7 @@ def xcorr_fft(kernel: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
     return out[..., :size[0] - h + 1, :size[1] - w + 1]
 
 
+@register_part
 class XCorr(nn.Module):
     """SiamFC head: ``F(z, x) = out_scale · (θ(z) ⋆ θ(x)) + b``.
 
@@ -82,6 +85,7 @@ class XCorr(nn.Module):
         return out + self.bias if self.bias is not None else out
 
 
+@register_part
 class DepthwiseXCorrHead(nn.Module):
     """A score-map head with SiamRPN++'s depth-wise correlation: one ``[B, 1, R, R]`` logit map.
 

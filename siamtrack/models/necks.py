@@ -24,6 +24,7 @@ import torch
 from torch import nn
 
 from siamtrack.models.backbones.base import Backbone
+from siamtrack.models.registry import register_part
 
 __all__ = ["AdjustNeck", "centre_crop", "embed", "make_neck", "response_geometry"]
 
@@ -35,6 +36,7 @@ def centre_crop(x: torch.Tensor, size: int) -> torch.Tensor:
     return x[:, :, top:top + size, left:left + size]
 
 
+@register_part
 class AdjustNeck(nn.Module):
     """SiamRPN++'s adjust layers: per feature level a 1×1 conv (no bias) + BN to ``out_channels``.
 

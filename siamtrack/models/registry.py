@@ -1,4 +1,4 @@
-"""Build a network from a stored ``_target_`` tree through an explicit allow-list, never by import.
+"""Build a network from a stored ``_target_`` tree through registered parts only, never by import.
 
 A checkpoint holds the run's resolved config, including ``model.net``: the
 ``_target_`` tree ``configs/model/*.yaml`` assembled the network from. Handing
@@ -8,11 +8,16 @@ callable (``builtins.open`` truncates a file, ``torch.load`` with
 ``siamtrack.models.siamfc.torch.load`` resolves to ``torch.load`` through a
 module attribute. So loaded trees are rebuilt here instead:
 
-* ``_target_`` must be one of the exact dotted names in :data:`NETWORK_PARTS`,
-  each mapped to this package's own callable by a fixed ``(module, attribute)``
-  pair of this file (the stored string is only a key: it is never imported or
-  walked; the module is imported on first use so a SiamFC export does not pay
-  for torchvision);
+* ``_target_`` must be the exact dotted name of a registered part
+  (:data:`NETWORK_PARTS`): the stored string is only a key, never imported or
+  walked. A part registers itself where it is defined: every
+  :class:`~siamtrack.models.backbones.base.Backbone` subclass by being one, any
+  other part with :func:`register_part` (decorator or module-level call) under its
+  own ``<module>.<qualified name>``. siamtrack's parts are those of the
+  :data:`MODELS_PACKAGE` modules, all imported on the first lookup (a fixed list:
+  this package's files); a plugin's once the command line names it
+  (``plugins=[mypkg]``, :mod:`siamtrack.plugins`): a checkpoint records which plugins
+  its network needs (:func:`part_modules`), and loading it refuses unless they were named;
 * ``_partial_: true`` makes a factory (``functools.partial``), as in Hydra;
 * every other key of the ``_name_`` form (``_args_``, ``_recursive_``,
   ``_convert_``, ...) is refused, and so is any value that is not plain JSON-like
@@ -31,45 +36,102 @@ from __future__ import annotations
 
 import functools
 import importlib
+import pkgutil
 import re
-from typing import Any, Callable
+from collections.abc import Iterator, Mapping
+from typing import Any, Callable, TypeVar
 
 from torch import nn
 
-__all__ = ["NETWORK_PARTS", "UnsafeConfigError", "check_network_tree", "build_network", "network_part"]
+__all__ = ["MODELS_PACKAGE", "NETWORK_PARTS", "UnsafeConfigError", "build_network", "check_network_tree",
+           "network_part", "part_modules", "part_name", "register_part"]
 
-#: Exact ``_target_`` names a stored network tree may use → ``(module, attribute path)`` of the
-#: callable each means. Both halves are this file's constants, never the stored text.
-NETWORK_PARTS: dict[str, tuple[str, str]] = {
-    "siamtrack.models.siamfc.SiamFC": ("siamtrack.models.siamfc", "SiamFC"),
-    "siamtrack.models.backbones.alexnet.AlexNet": ("siamtrack.models.backbones.alexnet", "AlexNet"),
-    "siamtrack.models.backbones.resnet22.CIResNet": ("siamtrack.models.backbones.resnet22", "CIResNet"),
-    "siamtrack.models.backbones.mobilenet.MobileNetV2": ("siamtrack.models.backbones.mobilenet", "MobileNetV2"),
-    "siamtrack.models.backbones.resnet.ResNet": ("siamtrack.models.backbones.resnet", "ResNet"),
-    "siamtrack.models.backbones.pysot_nets.PysotMobileNetV2": ("siamtrack.models.backbones.pysot_nets",
-                                                              "PysotMobileNetV2"),
-    "siamtrack.models.backbones.pysot_nets.PysotResNet50": ("siamtrack.models.backbones.pysot_nets", "PysotResNet50"),
-    "siamtrack.models.necks.AdjustNeck": ("siamtrack.models.necks", "AdjustNeck"),
-    "siamtrack.models.heads.XCorr": ("siamtrack.models.heads", "XCorr"),
-    "siamtrack.models.heads.DepthwiseXCorrHead": ("siamtrack.models.heads", "DepthwiseXCorrHead"),
-    "siamtrack.models.ensemble.SiamEnsemble": ("siamtrack.models.ensemble", "SiamEnsemble"),
-    "siamtrack.models.ensemble.SiamEnsemble.twins": ("siamtrack.models.ensemble", "SiamEnsemble.twins"),
-    "siamtrack.models.fusion.SiamFusion": ("siamtrack.models.fusion", "SiamFusion"),
-    "siamtrack.models.siamrpn.SiamRPN": ("siamtrack.models.siamrpn", "SiamRPN"),
-    "siamtrack.models.rpn.UpChannelRPN": ("siamtrack.models.rpn", "UpChannelRPN"),
-    "siamtrack.models.rpn.DepthwiseRPN": ("siamtrack.models.rpn", "DepthwiseRPN"),
-    "siamtrack.models.rpn.MultiRPN": ("siamtrack.models.rpn", "MultiRPN"),
-    "siamtrack.targets.anchors.AnchorGenerator": ("siamtrack.targets.anchors", "AnchorGenerator"),
-}
+#: The package whose modules hold siamtrack's own network parts (imported on the first lookup).
+MODELS_PACKAGE = "siamtrack.models"
+
+T = TypeVar("T")
+
+
+def part_name(part: Callable[..., Any]) -> str:
+    """The name a config's ``_target_`` gives ``part``: ``<module>.<qualified name>``."""
+    return f"{part.__module__}.{part.__qualname__}"
+
+
+class _Parts(Mapping):
+    """Name → registered part; the first lookup imports every module of :data:`MODELS_PACKAGE`."""
+
+    def __init__(self) -> None:
+        self._parts: dict[str, Callable[..., Any]] = {}
+        self._discovered = False
+
+    def _all(self) -> dict[str, Callable[..., Any]]:
+        if not self._discovered:
+            self._discovered = True  # before importing: the modules register while they load
+            package = importlib.import_module(MODELS_PACKAGE)
+            for module in pkgutil.walk_packages(package.__path__, prefix=f"{MODELS_PACKAGE}."):
+                importlib.import_module(module.name)
+        return self._parts
+
+    def add(self, part: Callable[..., Any]) -> None:
+        # The name is the part's own (never given), so only a reloaded module registers a name again.
+        self._parts[part_name(part)] = part
+
+    def __getitem__(self, name: str) -> Callable[..., Any]:
+        return self._all()[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._all())
+
+    def __len__(self) -> int:
+        return len(self._all())
+
+
+#: Every registered network part by the exact ``_target_`` name a stored tree may use.
+NETWORK_PARTS: Mapping[str, Callable[..., Any]] = _Parts()
+
+
+def register_part(part: T) -> T:
+    """Make ``part`` (a class or factory building a network or one of its parts) nameable by a stored tree.
+
+    Use as a decorator or a module-level call in the file that defines it; it is registered under
+    :func:`part_name` and returned unchanged. ``Backbone`` subclasses need no call.
+
+    Raises:
+        ValueError: for a part defined inside a function (no config can name it).
+    """
+    if "<locals>" in part.__qualname__:
+        raise ValueError(f"{part.__qualname__} is defined inside a function: a config's _target_ cannot name it; "
+                         "define it at the top level of a module")
+    NETWORK_PARTS.add(part)  # type: ignore[attr-defined]
+    return part
 
 
 def network_part(name: str) -> Callable[..., Any]:
     """The callable registered as ``name`` (a key of :data:`NETWORK_PARTS`; KeyError otherwise)."""
-    module, attribute = NETWORK_PARTS[name]
-    target: Any = importlib.import_module(module)
-    for part in attribute.split("."):
-        target = getattr(target, part)
-    return target
+    return NETWORK_PARTS[name]
+
+
+def part_modules(tree: Any) -> list[str]:
+    """The modules defining the registered parts a (checked) network tree names, in first-seen order.
+
+    What a checkpoint must record so that its loader can tell which plugins the network needs
+    (:func:`siamtrack.plugins.plugins_of_modules`). Targets that are not registered are skipped.
+    """
+    found: dict[str, None] = {}
+
+    def walk(node: Any) -> None:
+        if isinstance(node, (list, tuple)):
+            for item in node:
+                walk(item)
+        elif isinstance(node, Mapping):
+            target = node.get("_target_")
+            if isinstance(target, str) and target in NETWORK_PARTS:
+                found[NETWORK_PARTS[target].__module__] = None
+            for value in node.values():
+                walk(value)
+
+    walk(tree)
+    return list(found)
 
 _SPECIAL_KEY = re.compile(r"^_.*_$")
 _ALLOWED_SPECIAL = ("_target_", "_partial_")
@@ -83,9 +145,9 @@ class UnsafeConfigError(ValueError):
 
 def _refuse(where: str, path: str, problem: str) -> UnsafeConfigError:
     return UnsafeConfigError(f"{where}: {path} {problem}; refusing to build anything from it. Networks are "
-                             f"rebuilt only from siamtrack's own parts ({', '.join(sorted(NETWORK_PARTS))}); "
-                             "re-export from a checkpoint written by siamtrack-train, or register a new part "
-                             "in siamtrack/models/registry.py")
+                             f"rebuilt only from registered parts ({', '.join(sorted(NETWORK_PARTS))}); "
+                             "re-export from a checkpoint written by siamtrack-train; a part of a plugin is "
+                             "registered once the command line names the plugin (plugins=[mypkg])")
 
 
 def check_network_tree(tree: Any, where: str, path: str = "model.net") -> None:
@@ -114,7 +176,7 @@ def check_network_tree(tree: Any, where: str, path: str = "model.net") -> None:
         if _SPECIAL_KEY.match(key) and key not in _ALLOWED_SPECIAL:
             raise _refuse(where, sub, f"is a Hydra instantiation key other than {list(_ALLOWED_SPECIAL)}")
         if key == "_target_" and (type(value) is not str or value not in NETWORK_PARTS):
-            raise _refuse(where, sub, f"= {value!r} is not a siamtrack network part")
+            raise _refuse(where, sub, f"= {value!r} is not a registered network part")
         if key == "_partial_" and type(value) is not bool:
             raise _refuse(where, sub, f"= {value!r} must be true or false")
         check_network_tree(value, where, sub)

@@ -18,6 +18,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from siamtrack.models.registry import register_part
+
 __all__ = ["xcorr_up", "xcorr_depthwise", "init_output_layer", "UpChannelRPN", "DepthwiseXCorr", "DepthwiseRPN",
            "MultiRPN"]
 
@@ -80,6 +82,7 @@ def init_output_layer(conv: nn.Conv2d, std: float = 0.01) -> None:
     nn.init.zeros_(conv.bias)
 
 
+@register_part
 class UpChannelRPN(nn.Module):
     """SiamRPN's head: template convs raise the channels to ``2k·C'`` and ``4k·C'`` kernels.
 
@@ -151,6 +154,7 @@ class DepthwiseXCorr(nn.Module):
         return self.head(xcorr_depthwise(kernel, self.conv_search(x)))
 
 
+@register_part
 class DepthwiseRPN(nn.Module):
     """SiamRPN++'s depth-wise correlation head (one :class:`DepthwiseXCorr` per output).
 
@@ -178,6 +182,7 @@ class DepthwiseRPN(nn.Module):
         return self.cls(cls_kernel, x), self.loc(loc_kernel, x)
 
 
+@register_part
 class MultiRPN(nn.Module):
     """SiamRPN++'s multi-layer aggregation: one :class:`DepthwiseRPN` per feature level, outputs averaged.
 

@@ -9,8 +9,10 @@ from torch import nn
 
 from siamtrack.models.backbones.base import Backbone
 from siamtrack.models.necks import AdjustNeck, NeckFactory, embed, make_neck, response_geometry
+from siamtrack.models.registry import register_part
 
 
+@register_part
 class SiamFC(nn.Module):
     """Fully-convolutional Siamese tracker ``F(z, x) = θ(z) ⋆ θ(x) + b``.
 

@@ -9,9 +9,11 @@ from torch import nn
 
 from siamtrack.models.backbones.base import Backbone
 from siamtrack.models.necks import AdjustNeck, NeckFactory, embed, make_neck, response_geometry
+from siamtrack.models.registry import register_part
 from siamtrack.targets.anchors import AnchorGenerator
 
 
+@register_part
 class SiamRPN(nn.Module):
     """Siamese region-proposal tracker: per-anchor foreground scores and box regressions.
 
@@ -102,3 +104,8 @@ class SiamRPN(nn.Module):
     def forward(self, z: torch.Tensor, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """``[B, 3, Z, Z]``, ``[B, 3, S, S]`` → ``(cls [B, 2k, R, R], loc [B, 4k, R, R])``."""
         return self.search_branch(x, *self.template_branch(z))
+
+
+# The anchor set is built from config beside the network (configs/model/siamrpn*.yaml: net.anchors);
+# it is registered here, with the model that takes it, since targets/ knows nothing of models/.
+register_part(AnchorGenerator)

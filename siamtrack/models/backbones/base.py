@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from siamtrack.models.registry import register_part
+
 
 @dataclass(frozen=True)
 class FeatureInfo:
@@ -32,12 +34,21 @@ class Backbone(nn.Module):
     (:func:`~siamtrack.models.backbones.layers.chain_sizes`: modules registered
     in the order they run, residual shortcuts named ``downsample``), which a
     network of another shape replaces.
+
+    Every subclass defined at the top level of a module is a network part
+    (:func:`~siamtrack.models.registry.register_part`): a checkpoint naming it is
+    rebuilt through the registry, so a new backbone is its class and a YAML.
     """
 
     feature_info: list[FeatureInfo]
     #: What :func:`~siamtrack.models.pretrained.load_pretrained` loaded into it (a
     #: :class:`~siamtrack.models.pretrained.PretrainedWeights`), or ``None``: random weights.
     pretrained = None
+
+    def __init_subclass__(cls, **kwargs) -> None:
+        super().__init_subclass__(**kwargs)
+        if "<locals>" not in cls.__qualname__:  # a class inside a function cannot be named by a config anyway
+            register_part(cls)
 
     @property
     def out_channels(self) -> int:
