@@ -10,6 +10,7 @@ import numpy as np
 
 from siamtrack.data.synthetic import PairConfig, render_pair
 from siamtrack.engine.checkpoint import load_checkpoint
+from siamtrack.engine.tasks import task_head_type
 from siamtrack.export.model_io import network_from_checkpoint
 from siamtrack.export.onnx_export import DEFAULT_OPSET, ExportSpec, export_bundle
 from siamtrack.export.parity import ParityReport
@@ -30,16 +31,27 @@ def spec_from_config(config: dict[str, Any], search_size: int | None = None,
                      tolerance: float = 1e-4) -> ExportSpec:
     """Export settings from a training run's resolved config.
 
+    The head type (which names the graphs, :mod:`~siamtrack.export.signatures`) is that of the task
+    class ``model.task._target_`` names, matched exactly against the task classes defined
+    (:func:`~siamtrack.engine.tasks.task_head_type`: siamtrack's and loaded plugins'), never imported.
+
     Raises:
-        BundleError: for a crop side that is not an integer in ``[1, MAX_SIDE]``.
+        BundleError: for a crop side that is not an integer in ``[1, MAX_SIDE]``, or a task whose head
+            type is not known.
         ValueError: for a tracker override the config's ``model.tracker`` does not have.
     """
     model_cfg, data_cfg = config["model"], config["data"]
+    task = model_cfg.get("task") if isinstance(model_cfg.get("task"), dict) else {}
+    head_type = task_head_type(task.get("_target_"))
+    if head_type is None:
+        raise BundleError(f"model.task._target_={task.get('_target_')!r} is no task class siamtrack knows (its own, "
+                          "or one of a plugin named in plugins=[...]), so the head type of the bundle is unknown")
     unknown = set(tracker_overrides or {}) - set(model_cfg["tracker"])
     if unknown:
         raise ValueError(f"unknown tracker option(s) {sorted(unknown)}; valid: {sorted(model_cfg['tracker'])}")
     return ExportSpec(
         family=model_cfg["family"],
+        head_type=head_type,
         exemplar_size=_crop_side(data_cfg["exemplar_size"], "data.exemplar_size"),
         search_size=_crop_side(search_size or data_cfg["search_size"], "search_size" if search_size
                                else "data.search_size"),

@@ -4,7 +4,8 @@ The model is split into two pure graphs with no state on the network:
 ``template_branch(z) -> kernel`` (run once at init) and
 ``search_branch(x, kernel) -> response`` (run every frame, with a dynamic
 batch axis so all scales go in one call). The wrappers live here, not in the
-model code.
+model code; how the graphs' inputs and outputs are named follows from the
+run's head type (:mod:`siamtrack.export.signatures`).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from torch import nn
 
 import siamtrack
 from siamtrack.export.parity import ParityReport, as_tuple, check_parity, check_tolerance
+from siamtrack.export.signatures import GraphSignature, signature_for
 from siamtrack.export.staging import staged_bundle
 from siamtrack.export.torch_backend import torch_tracker
 from siamtrack.runtime.bundle import FORMAT_VERSION, BundleError, BundleMeta, FileEntry, sha256_file
@@ -48,105 +50,13 @@ class _SearchGraph(nn.Module):
 
 
 @dataclass
-class GraphSignature:
-    """How a family's two branches are named in the bundle.
-
-    Attributes:
-        template_outputs: Names of ``template_branch``'s outputs, in order; the
-            search graph takes them as inputs after the crops.
-        search_outputs: Names of ``search_branch``'s outputs, in order.
-        head: The bundle's ``head`` block, which picks the runtime tracker.
-        extra: Further top-level bundle keys (e.g. anchors).
-    """
-
-    template_outputs: list[str]
-    search_outputs: list[str]
-    head: dict[str, Any]
-    extra: dict[str, Any] = field(default_factory=dict)
-
-
-#: family -> function(model, spec) -> GraphSignature. Families register here, not in the runtime.
-SIGNATURES: dict[str, Callable[[nn.Module, "ExportSpec"], GraphSignature]] = {}
-
-
-def register_signature(*families: str):
-    """Decorator registering a signature function for ``families``."""
-    def wrap(fn):
-        for family in families:
-            SIGNATURES[family] = fn
-        return fn
-    return wrap
-
-
-@register_signature("siamfc", "siamfc_mobilenetv2")
-def score_map_signature(model: nn.Module, spec: "ExportSpec") -> GraphSignature:
-    """SiamFC-style bundles: one kernel in, one ``[N, 1, R, R]`` response out."""
-    return GraphSignature(["kernel"], ["response"], {"type": "score_map", "response_output": "response"})
-
-
-# ALTO exports only its generator, a SiamFC-family net: same graphs, same runtime tracker.
-register_signature("alto")(score_map_signature)
-
-
-@register_signature("siamrpn", "siamrpnpp_mobilenetv2", "siamrpnpp_r50")
-def rpn_signature(model: nn.Module, spec: "ExportSpec") -> GraphSignature:
-    """SiamRPN bundles: ``cls_kernel``/``loc_kernel`` in (``cls_kernel_<l>``/``loc_kernel_<l>`` per level of a
-    multi-level head), ``cls [N, 2k, R, R]`` and ``loc [N, 4k, R, R]`` out, and the anchor set (order of
-    :mod:`siamtrack.targets.anchors`) as the ``anchors`` block."""
-    r = model.response_size(spec.exemplar_size, spec.search_size)
-    levels = len(getattr(model.head, "levels", [model.head]))
-    kernels = ["cls_kernel", "loc_kernel"] if levels == 1 else \
-        [f"{kind}_kernel_{level}" for level in range(levels) for kind in ("cls", "loc")]
-    return GraphSignature(kernels, ["cls", "loc"],
-                          {"type": "rpn", "cls_output": "cls", "loc_output": "loc"},
-                          extra={"anchors": model.anchors.to_meta(r)})
-
-
-# SiamResNet22 is SiamFC on another backbone: the same one-kernel, one-response graphs.
-register_signature("siamresnet22")(score_map_signature)
-
-
-@register_signature("ensemble")
-def ensemble_signature(model: nn.Module, spec: "ExportSpec") -> GraphSignature:
-    """SN−DN ensemble: two kernels in; the combined response (eq. 3.7) plus both nets' logits out.
-
-    The runtime tracks on ``response`` like any score-map bundle; the raw maps are for analysis.
-    """
-    return GraphSignature(
-        ["kernel_sn", "kernel_dn"], ["response", "response_sn", "response_dn"],
-        {"type": "score_map", "response_output": "response", "combine": "tanh(sn / 2) - tanh(dn / 2)",
-         "range": [-2.0, 2.0], "extra_outputs": ["response_sn", "response_dn"]})
-
-
-@register_signature("fusion")
-def fusion_signature(model: nn.Module, spec: "ExportSpec") -> GraphSignature:
-    """Coarse-fine fusion: shallow and deep kernels in; the fused map plus both raw maps out.
-
-    ``response`` lies on the shallow (stride-4) grid, which is what ``geometry.total_stride``
-    and ``geometry.response_size`` describe; the deep map is resampled onto it inside the graph.
-    """
-    r_shallow, r_deep = model.map_sizes(spec.exemplar_size, spec.search_size)
-    return GraphSignature(
-        ["kernel_shallow", "kernel_deep"], ["response", "response_shallow", "response_deep"],
-        {"type": "score_map", "response_output": "response", "extra_outputs": ["response_shallow", "response_deep"],
-         "fusion_weights": {"shallow": model.weights[0], "deep": model.weights[1]},
-         "maps": {"response_shallow": {"stride": model.shallow_stride, "size": r_shallow},
-                  "response_deep": {"stride": model.deep_stride, "size": r_deep}}})
-
-
-def signature_for(model: nn.Module, spec: "ExportSpec") -> GraphSignature:
-    """The registered signature of ``spec.family``."""
-    if spec.family not in SIGNATURES:
-        raise KeyError(f"no export signature for family {spec.family!r}; known: {sorted(SIGNATURES)}")
-    return SIGNATURES[spec.family](model, spec)
-
-
-@dataclass
 class ExportSpec:
     """Everything about the export that is not the weights.
 
     Attributes:
         family: Model family recorded in the bundle.
+        head_type: The run's head type (its task's ``head_type``: ``score_map``, ``rpn``), which picks the
+            graphs' signature (:func:`~siamtrack.export.signatures.signature_for`).
         exemplar_size: Exemplar crop side ``Z``.
         search_size: Search crop side ``S`` at tracking time.
         context: Context factor of the crops.
@@ -157,6 +67,7 @@ class ExportSpec:
     """
 
     family: str
+    head_type: str
     exemplar_size: int = 127
     search_size: int = 255
     context: float = 0.5

@@ -340,8 +340,8 @@ def load(checkpoint: str | Path, config: str | Path | None = None,
                           file_values(state.values()), error=WeightImportError,
                           check=lambda net: check_renamed(net, state, modules, str(checkpoint), architecture))
     load_renamed(model, state, modules, str(checkpoint), architecture)
-    spec = ExportSpec(family="siamrpn", exemplar_size=st.exemplar_size, search_size=st.search_size,
-                      context=st.context, input=dict(INPUT), tracker=dict(st.tracker))
+    spec = ExportSpec(family="siamrpn", head_type="rpn", exemplar_size=st.exemplar_size,
+                      search_size=st.search_size, context=st.context, input=dict(INPUT), tracker=dict(st.tracker))
     architecture = {"meta_arc": cfg["META_ARC"], "backbone": st.backbone, "width_mult": st.width_mult,
                     "channels": st.channels, "rpn": "DepthwiseRPN", "anchor_num": st.anchor_num,
                     "in_channels": st.in_channels, "out_channels": st.hidden, "anchor_stride": st.stride,
@@ -373,8 +373,9 @@ def _load_rpnpp(cfg: dict[str, Any], checkpoint: str | Path, where: str, search_
                           error=WeightImportError,
                           check=lambda net: check_renamed(net, state, modules, str(checkpoint), architecture))
     load_renamed(model, state, modules, str(checkpoint), architecture)
-    spec = ExportSpec(family=arch.family, exemplar_size=common.exemplar_size, search_size=common.search_size,
-                      context=common.context, input=dict(INPUT), tracker=dict(common.tracker))
+    spec = ExportSpec(family=arch.family, head_type="rpn", exemplar_size=common.exemplar_size,
+                      search_size=common.search_size, context=common.context, input=dict(INPUT),
+                      tracker=dict(common.tracker))
     architecture = {"meta_arc": cfg["META_ARC"], **arch.describe(), "anchor_num": arch.anchor_num,
                     "anchor_stride": common.stride, "anchor_ratios": common.ratios, "anchor_scales": common.scales,
                     "anchor_rounding": "pysot"}

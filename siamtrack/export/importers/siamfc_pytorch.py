@@ -101,7 +101,7 @@ def load(checkpoint: str | Path, config: str | Path | None = None, search_size: 
     model = build_checked(build, f"checkpoint {where}", file_values(state.values()), error=WeightImportError,
                           check=lambda net: check_renamed(net, state, KEY_MODULES, where, architecture))
     load_renamed(model, state, KEY_MODULES, where, architecture)
-    spec = ExportSpec(family="siamfc", exemplar_size=EXEMPLAR_SIZE,
+    spec = ExportSpec(family="siamfc", head_type="score_map", exemplar_size=EXEMPLAR_SIZE,
                       search_size=int(search_size or INSTANCE_SIZE), context=CONTEXT,
                       input=dict(INPUT), tracker=dict(TRACKER))
     architecture = {"net": "Net(AlexNetV1, SiamFC)", "channels": channels, "groups": 2, "bn_eps": BN_EPS,
