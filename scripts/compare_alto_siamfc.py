@@ -1,6 +1,6 @@
 """ALTO vs SiamFC on the same budget, the same synthetic pairs and the same benchmark.
 
-Both runs go through :func:`siamtrack.engine.build.train_export_evaluate` on composed
+Both runs go through :func:`siamtrack.engine.pipeline.train_export_evaluate` on composed
 configs that differ only in the model group (``model=siamfc`` vs
 ``model=alto`` plus its task settings): same seed (so G starts from SiamFC's
 very weights), same pairs in the same order, same steps and schedule. Each
@@ -21,7 +21,7 @@ from pathlib import Path
 import torch
 
 from siamtrack.data.sequences import synthetic_benchmark
-from siamtrack.engine.build import train_export_evaluate
+from siamtrack.engine.pipeline import train_export_evaluate
 from siamtrack.eval import print_table
 from siamtrack.logs import log_to_console
 

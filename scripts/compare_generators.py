@@ -190,7 +190,7 @@ def main() -> None:
         return
 
     from siamtrack.data.sequences import synthetic_benchmark
-    from siamtrack.engine.build import train_export_evaluate
+    from siamtrack.engine.pipeline import train_export_evaluate
     from siamtrack.eval import evaluate_trackers, print_table
     from siamtrack.eval.baselines import TemplateMatchingTracker
 

@@ -41,7 +41,7 @@ import torch
 
 from siamtrack.data.sequences import synthetic_benchmark
 from siamtrack.data.synthetic import SyntheticPairs
-from siamtrack.engine.build import RunRecord, train_export_evaluate
+from siamtrack.engine.pipeline import RunRecord, train_export_evaluate
 from siamtrack.eval import evaluate_trackers
 from siamtrack.eval.metrics import aggregate, paired_bootstrap
 from siamtrack.export.model_io import load_model

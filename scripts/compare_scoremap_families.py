@@ -22,7 +22,7 @@ import argparse
 from pathlib import Path
 
 from siamtrack.data.sequences import synthetic_benchmark
-from siamtrack.engine.build import RunRecord, train_export_evaluate
+from siamtrack.engine.pipeline import RunRecord, train_export_evaluate
 from siamtrack.eval import evaluate_trackers, print_table, save_json
 from siamtrack.eval.baselines import TemplateMatchingTracker
 from siamtrack.logs import log_to_console

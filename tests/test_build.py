@@ -1,4 +1,4 @@
-"""The composition root: moved settings, and train → export → evaluate with reuse (what the comparisons run)."""
+"""The composition root (moved settings) and the pipeline: train → export → evaluate with reuse (what the comparisons run)."""
 
 import json
 import re
@@ -6,7 +6,8 @@ import re
 import pytest
 
 from siamtrack.data.sequences import render_sequence
-from siamtrack.engine.build import MOVED_KEYS, check_moved_keys, compose_train_config, train_export_evaluate
+from siamtrack.engine.build import MOVED_KEYS, check_moved_keys, compose_train_config
+from siamtrack.engine.pipeline import train_export_evaluate
 from siamtrack.engine.settings import ConfigError
 
 OVERRIDES = ["experiment=tiny", "run_name=tee", "trainer.max_steps=2", "trainer.ckpt_every=0", "data.val=null"]

@@ -67,15 +67,15 @@ def test_source_commit_names_only_siamtrack_own_checkout(monkeypatch, tmp_path):
     import subprocess
 
     import siamtrack
-    from siamtrack.engine import trainer
+    from siamtrack.engine import provenance
 
     def commit_for(package_file):
         monkeypatch.setattr(siamtrack, "__file__", str(package_file))
-        trainer.source_commit.cache_clear()
+        provenance.source_commit.cache_clear()
         try:
-            return trainer.source_commit()
+            return provenance.source_commit()
         finally:
-            trainer.source_commit.cache_clear()
+            provenance.source_commit.cache_clear()
 
     repo = tmp_path / "repo"
     (repo / "siamtrack").mkdir(parents=True)

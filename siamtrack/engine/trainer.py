@@ -9,12 +9,9 @@ validation, images, checkpoints, signals, and any hook from config) is a
 from __future__ import annotations
 
 import contextlib
-import functools
 import json
 import logging
 import os
-import platform
-import subprocess
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -24,12 +21,12 @@ from typing import Any
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-import siamtrack
 from siamtrack.data.synthetic import worker_init
 from siamtrack.engine.checkpoint import (checkpoint_path, find_latest, init_from_checkpoint, load_checkpoint,
                                         save_checkpoint)
 from siamtrack.engine.distributed import DistInfo
 from siamtrack.engine.hooks import NONFINITE_POLICIES, Hook, check_ema_decay, default_hooks
+from siamtrack.engine.provenance import package_versions
 from siamtrack.engine.sampler import StepBatchSampler
 from siamtrack.engine.schedules import Multiplier
 from siamtrack.engine.settings import ConfigError, check_choice, check_int, check_number
@@ -44,39 +41,6 @@ PRECISIONS = ("fp32", "bf16", "fp16")
 OptimizerFactory = Callable[[list[dict[str, Any]]], torch.optim.Optimizer]
 #: ``factory(total_steps) -> multiplier``: a schedule of :mod:`siamtrack.engine.schedules` with its settings bound.
 ScheduleFactory = Callable[[int], Multiplier]
-
-
-def package_versions() -> dict[str, str]:
-    """Versions saved with every run, for reproducibility."""
-    import numpy
-    import onnxruntime
-
-    # str(): torch.__version__ is a str subclass that weights_only loading refuses
-    return {"siamtrack": siamtrack.__version__, "siamtrack_commit": source_commit(), "torch": str(torch.__version__),
-            "numpy": numpy.__version__, "onnxruntime": onnxruntime.__version__, "python": platform.python_version()}
-
-
-@functools.lru_cache(maxsize=1)
-def source_commit() -> str:
-    """The git commit of the siamtrack source that runs, ``+dirty`` when it has uncommitted changes.
-
-    ``"unknown"`` outside a git checkout of siamtrack itself (an installed wheel, even in a venv inside some
-    other repository) or without git.
-    """
-    package = Path(siamtrack.__file__).resolve().parent
-    where = str(package)
-    try:
-        top = subprocess.run(["git", "-C", where, "rev-parse", "--show-toplevel"], capture_output=True, text=True,
-                             timeout=10, check=True).stdout.strip()
-        if Path(top).resolve() != package.parent:  # e.g. a wheel in a venv that sits inside another repository
-            return "unknown"
-        sha = subprocess.run(["git", "-C", where, "rev-parse", "HEAD"], capture_output=True, text=True,
-                             timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", where, "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return f"{sha}+dirty" if dirty else sha
 
 
 class _NullWriter:

@@ -10,6 +10,7 @@ import numpy as np
 
 from siamtrack.data.synthetic import PairConfig, render_pair
 from siamtrack.engine.checkpoint import load_checkpoint
+from siamtrack.engine.provenance import package_versions
 from siamtrack.engine.tasks import task_head_type
 from siamtrack.export.model_io import network_from_checkpoint
 from siamtrack.export.onnx_export import DEFAULT_OPSET, ExportSpec, export_bundle
@@ -75,7 +76,8 @@ def training_provenance(checkpoint: str | Path, data: dict[str, Any], bundle_dir
     pretrained weights its backbone started from (source and sha256), training
     data config, the whole resolved config, the command line that started it
     (when ``siamtrack-train`` did), the source commit it trained with
-    (``+dirty``: uncommitted changes) and its wall seconds in the step loop.
+    (``+dirty``: uncommitted changes) and its wall seconds in the step loop; then what exported it (``exported_with``:
+    :func:`~siamtrack.engine.provenance.package_versions` of this process).
     All plain data copied from the (weights-only loaded) checkpoint; nothing in
     it is ever executed.
 
@@ -89,7 +91,8 @@ def training_provenance(checkpoint: str | Path, data: dict[str, Any], bundle_dir
             "step": int(data["step"]), "seed": config.get("seed"), "family": config["model"]["family"],
             "commit": data.get("versions", {}).get("siamtrack_commit", "unknown"),
             "command": data.get("command"), "train_seconds": round(float(data.get("train_seconds", 0.0)), 1),
-            "pretrained": data.get("pretrained", {}), "data": config.get("data"), "config": config}
+            "pretrained": data.get("pretrained", {}), "data": config.get("data"), "config": config,
+            "exported_with": package_versions()}
 
 
 def synthetic_pair(spec: ExportSpec, seed: int = 12345) -> tuple[np.ndarray, np.ndarray]:
