@@ -200,7 +200,10 @@ def build_hooks(cfg: DictConfig, trainer_cfg: TrainerConfig, trainer_hooks: Any)
         raise ConfigError("model.hooks must be a mapping of name -> {_target_: ..., ...}")
     if not isinstance(trainer_hooks, list):
         raise ConfigError("trainer.hooks must be a list of {_target_: ..., ...} entries")
-    hooks = [_hook(node, f"model.hooks.{name}") for name, node in family.items()]
+    hooks = []
+    for name, node in family.items():
+        hooks.append(_hook(node, f"model.hooks.{name}"))
+        hooks[-1].name = name  # its checkpoint state is kept under this key (Hook.name)
     hooks += [_hook(node, f"trainer.hooks[{i}]") for i, node in enumerate(trainer_hooks)]
     if trainer_cfg.ema:
         hooks.append(EMA(trainer_cfg.ema, module=cfg.model.get("export_module", "model")))

@@ -18,8 +18,10 @@ config (``trainer.hooks``, ``model.hooks``; :attr:`NORMAL`) runs after the
 logging, validation and image hooks of a step and before its checkpoint. A
 hook reads and changes the run through ``self.trainer`` (set by
 :meth:`Hook.register` when the trainer is built); ``trainer.step`` is the
-number of steps done. A new hook is one class with the methods it needs,
-named in config::
+number of steps done. Each hook has a unique :attr:`Hook.name` (its key under
+``model.hooks``, else its class name; :func:`name_hooks`): a checkpoint keeps
+the hook's :meth:`Hook.state_dict` under ``hooks[<name>]``, and only there. A
+new hook is one class with the methods it needs, named in config::
 
     trainer:
       hooks:
@@ -34,6 +36,7 @@ import logging
 import signal
 import threading
 import time
+from collections.abc import Mapping
 from typing import TYPE_CHECKING, Any, Iterator, Sequence
 
 import torch
@@ -54,8 +57,8 @@ if TYPE_CHECKING:
 
 __all__ = ["Hook", "Interrupted", "RunFolder", "ResumeOrInit", "NonFinitePolicy", "EMA", "TrainLogger",
            "HParams", "Validation", "ImageSummaries", "Checkpointer", "ReplicaCheck", "SignalHandler",
-           "FreezeBackbone", "AdversarialStart", "default_hooks", "check_ema_decay", "flat_scalars",
-           "NONFINITE_POLICIES"]
+           "FreezeBackbone", "AdversarialStart", "default_hooks", "check_ema_decay", "check_hook_api", "flat_scalars",
+           "name_hooks", "NONFINITE_POLICIES"]
 
 log = logging.getLogger(__name__)
 
@@ -85,10 +88,13 @@ class Hook:
 
     Attributes:
         priority: Place in the hook order (see the module constants).
+        name: Its name in the run, unique (:func:`name_hooks`): the key of its state in checkpoints.
+            A class may set its own; the trainer makes it unique.
         trainer: The trainer, set by :meth:`register`.
     """
 
     priority: int = NORMAL
+    name: str = ""
     trainer: "Trainer"
 
     def register(self, trainer: "Trainer") -> None:
@@ -126,11 +132,28 @@ class Hook:
     def after_train(self) -> None:
         """After the loop, also when it failed (``trainer.completed`` is then ``False``)."""
 
-    def save_state(self, payload: dict[str, Any]) -> None:
-        """Add this hook's plain data to a checkpoint ``payload`` before it is written."""
+    def state_dict(self) -> dict[str, Any] | None:
+        """This hook's plain data for a checkpoint, kept under ``checkpoint["hooks"][self.name]``.
 
-    def load_state(self, payload: dict[str, Any]) -> None:
-        """Restore what :meth:`save_state` wrote, from a checkpoint being resumed."""
+        Returns:
+            Plain values and tensors (the checkpoint loads with ``weights_only=True``), or ``None``
+            (the default) for a hook whose behaviour is a function of the step and its settings.
+        """
+        return None
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore what :meth:`state_dict` returned, from a checkpoint being resumed (only when it has it)."""
+
+    def checkpoint_modules(self) -> dict[str, dict[str, torch.Tensor]]:
+        """Weights of networks this hook keeps, saved in ``checkpoint["modules"]`` under these names.
+
+        For a network a reader of the checkpoint needs besides the task's (EMA's average, which
+        ``siamtrack-export`` exports); a name may not be one of the task's networks.
+        """
+        return {}
+
+    def load_checkpoint_modules(self, modules: Mapping[str, Any]) -> None:
+        """On resume: the checkpoint's ``modules`` (read-only), to restore what :meth:`checkpoint_modules` saved."""
 
     def evaluation_weights(self) -> contextlib.AbstractContextManager:
         """Context during which validation and image summaries run (e.g. with averaged weights)."""
@@ -264,8 +287,8 @@ class EMA(Hook):
     :class:`~torch.optim.swa_utils.AveragedModel` with
     :func:`~torch.optim.swa_utils.get_ema_multi_avg_fn` (a copy of the network
     whose parameters it lerps); it starts as the weights the run starts from.
-    It is checkpointed as ``modules["<module>_ema"]`` (so a resumed run
-    continues it exactly), validation and image summaries run on it, and
+    It is checkpointed as ``modules["<module>_ema"]`` (:meth:`Hook.checkpoint_modules`;
+    so a resumed run continues it exactly), validation and image summaries run on it, and
     ``siamtrack-export`` exports it instead of the raw weights.
 
     Args:
@@ -316,12 +339,11 @@ class EMA(Hook):
         for averaged, current in zip(self.averaged.module.buffers(), net.buffers()):
             averaged.copy_(current)
 
-    def save_state(self, payload: dict[str, Any]) -> None:
-        if self.averaged is not None:
-            payload["modules"][self.entry] = self.average
+    def checkpoint_modules(self) -> dict[str, dict[str, torch.Tensor]]:
+        return {} if self.averaged is None else {self.entry: self.average}
 
-    def load_state(self, payload: dict[str, Any]) -> None:
-        self._restored = payload["modules"].get(self.entry)
+    def load_checkpoint_modules(self, modules: Mapping[str, Any]) -> None:
+        self._restored = modules.get(self.entry)
         if self._restored is None:
             log.info(f"note: the checkpoint has no {self.entry}; the weight average starts from its weights")
 
@@ -549,6 +571,44 @@ class SignalHandler(Hook):
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)
         self._previous = {}
+
+
+def name_hooks(hooks: Sequence[Hook]) -> list[Hook]:
+    """Give every hook a unique :attr:`Hook.name`, in order: its own (``model.hooks`` keys) or its class name.
+
+    A name taken by an earlier hook gets ``#2``, ``#3``, ...: the same config names its hooks the
+    same way every time, so a resumed run finds each hook's state under its name.
+
+    Returns:
+        ``hooks`` (the same objects, named).
+    """
+    taken: set[str] = set()
+    for hook in hooks:
+        base = hook.name or type(hook).__name__
+        name, k = base, 2
+        while name in taken:
+            name, k = f"{base}#{k}", k + 1
+        hook.name = name
+        taken.add(name)
+    return list(hooks)
+
+
+#: Methods of the hook interface before hooks kept their state by name; the trainer no longer calls them.
+_RETIRED = {"save_state": "state_dict() -> its plain data (checkpointed under checkpoint['hooks'][name])",
+            "load_state": "load_state_dict(state) (restores what state_dict returned)"}
+
+
+def check_hook_api(hook: Hook) -> None:
+    """Refuse a hook written for the old interface, whose ``save_state`` could rewrite the whole checkpoint.
+
+    Raises:
+        ConfigError: naming the hook, its class and the methods that replace the old ones.
+    """
+    old = [m for m in _RETIRED if callable(getattr(hook, m, None))]
+    if old:
+        cls = f"{type(hook).__module__}.{type(hook).__qualname__}"
+        raise ConfigError(f"hook {hook.name or cls} ({cls}) defines {' and '.join(old)}, which the trainer no longer "
+                          f"calls: implement {'; '.join(_RETIRED[m] for m in old)} instead")
 
 
 def default_hooks(cfg: "TrainerConfig") -> list[Hook]:

@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import torch
@@ -25,7 +26,7 @@ from siamtrack.data.synthetic import worker_init
 from siamtrack.engine.checkpoint import (checkpoint_path, find_latest, init_from_checkpoint, load_checkpoint,
                                         save_checkpoint)
 from siamtrack.engine.distributed import DistInfo
-from siamtrack.engine.hooks import NONFINITE_POLICIES, Hook, check_ema_decay, default_hooks
+from siamtrack.engine.hooks import NONFINITE_POLICIES, Hook, check_ema_decay, check_hook_api, default_hooks, name_hooks
 from siamtrack.engine.provenance import package_versions
 from siamtrack.engine.sampler import StepBatchSampler
 from siamtrack.engine.schedules import Multiplier
@@ -235,7 +236,9 @@ class Trainer:
         dist: This process's place in a DDP job (default: single process). Each
             rank takes ``batch_size / world_size`` samples of every global batch;
             only rank 0 logs and writes checkpoints.
-        hooks: Hooks beyond the built-in ones (EMA, staged training, hooks from config).
+        hooks: Hooks beyond the built-in ones (EMA, staged training, hooks from config). Each
+            gets a unique :attr:`Hook.name <siamtrack.engine.hooks.Hook.name>`, the key of its
+            state in checkpoints (:func:`~siamtrack.engine.hooks.name_hooks`).
 
     Attributes:
         step: Steps done so far.
@@ -293,7 +296,10 @@ class Trainer:
         self.checkpoint_step: int | None = None
         self.completed = False
         self._writer = None
-        self.hooks = sorted([*default_hooks(cfg), *hooks], key=lambda h: h.priority)
+        every = name_hooks([*default_hooks(cfg), *hooks])
+        for hook in every:
+            check_hook_api(hook)
+        self.hooks = sorted(every, key=lambda h: h.priority)
         for hook in self.hooks:  # before the validation pairs are rendered: a bad hook setting fails first
             hook.register(self)
         self.val_batches = self._cache_val(val_set)
@@ -382,7 +388,15 @@ class Trainer:
 
     # ------------------------------------------------------------ checkpoints
     def state(self) -> dict[str, Any]:
-        """Plain-data training state (what a checkpoint holds), hooks' additions included."""
+        """Plain-data training state (what a checkpoint holds), the hooks' included.
+
+        A hook's own state goes under ``hooks[<its name>]`` (:meth:`Hook.state_dict
+        <siamtrack.engine.hooks.Hook.state_dict>`); the networks a hook keeps (EMA's average) go into
+        ``modules`` beside the task's, where export finds them, and may not take one of their names.
+
+        Raises:
+            ValueError: when a hook's network would take the name of another network.
+        """
         payload = {
             "step": self.step,
             "family": self.task.family,
@@ -401,8 +415,16 @@ class Trainer:
             "pretrained": {f"{name}.{path}": record for name, m in self.modules.items()
                            for path, record in pretrained_records(m).items()},
         }
+        payload["hooks"] = {}
         for hook in self.hooks:
-            hook.save_state(payload)
+            state = hook.state_dict()
+            if state is not None:
+                payload["hooks"][hook.name] = state
+            for name, weights in hook.checkpoint_modules().items():
+                if name in payload["modules"]:
+                    raise ValueError(f"hook {hook.name} keeps a network named {name!r}, which another network of "
+                                     f"the checkpoint has ({sorted(payload['modules'])}); give it another name")
+                payload["modules"][name] = weights
         return payload
 
     def training_seconds(self) -> float:
@@ -420,7 +442,12 @@ class Trainer:
         return path
 
     def load(self, path: str | Path) -> None:
-        """Restore everything :meth:`state` saved."""
+        """Restore everything :meth:`state` saved.
+
+        A checkpoint written before hooks kept their state under their names (it has no ``hooks``
+        entry) resumes too: its only hook data, EMA's average, was in ``modules`` then as now; a hook
+        with state that the checkpoint lacks starts afresh, with a logged note.
+        """
         data = load_checkpoint(path, map_location=self.device)
         for name, module in self.modules.items():
             module.load_state_dict(data["modules"][name])
@@ -434,8 +461,15 @@ class Trainer:
         self.step = int(data["step"])
         self.skipped_steps = int(data.get("skipped_steps", 0))
         self.train_seconds = float(data.get("train_seconds", 0.0))
+        saved = data.get("hooks") or {}
+        modules = MappingProxyType(data["modules"])
         for hook in self.hooks:
-            hook.load_state(data)
+            hook.load_checkpoint_modules(modules)
+            if hook.name in saved:
+                hook.load_state_dict(saved[hook.name])
+            elif hook.state_dict() is not None:
+                log.info(f"note: checkpoint {path} has no state of hook {hook.name} (written before it was added, "
+                         "or before hooks kept their state by name); it starts afresh")
 
     def maybe_init(self) -> None:
         """Apply ``trainer.init_from``: copy the ``init_prefixes`` weights of another run's checkpoint."""
