@@ -13,6 +13,8 @@ defaults:
   - override hydra/job_logging: siamtrack   # messages on the console as text, in <output>/eval.log with time
   - _self_
 
+plugins: []         # your own modules, imported first: their parts, readers, hooks, backends and baselines
+                    # (siamtrack/plugins.py); their YAML via hydra.searchpath=[file://DIR] (docs/extending.md)
 bundle: null           # an exported bundle folder or a list of them; null evaluates the baselines only
 name: null             # label(s) in the table and plots, aligned with bundle (default: the folder name)
 

@@ -8,6 +8,8 @@ defaults:
   - override hydra/job_logging: console   # messages on the console, no log file
   - override hydra/hydra_logging: none
   - _self_
+plugins: []         # your own modules, imported first: their parts, readers, hooks, backends and baselines
+                    # (siamtrack/plugins.py); their YAML via hydra.searchpath=[file://DIR] (docs/extending.md)
 checkpoint: null     # a step_XXXXXXXX.pt written by siamtrack-train
 bundle: null         # or an exported bundle to copy with new tracker settings (tracker below)
 output: exported/siamfc

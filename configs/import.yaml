@@ -11,6 +11,8 @@ defaults:
   - override hydra/job_logging: console   # messages on the console, no log file
   - override hydra/hydra_logging: none
   - _self_
+plugins: []         # your own modules, imported first: their parts, readers, hooks, backends and baselines
+                    # (siamtrack/plugins.py); their YAML via hydra.searchpath=[file://DIR] (docs/extending.md)
 source: null         # siamfc-pytorch (Net(AlexNetV1, SiamFC), RGB) | pysot (siamrpn_alex_dwxcorr, siamrpn_r50_l234_dwxcorr,
                      # siamrpn_mobilev2_l234_dwxcorr; BGR)
 checkpoint: null     # the peer's .pth (state_dict, or pysot's {'state_dict': ...}); read with weights_only=True

@@ -6,6 +6,8 @@ defaults:
   - override hydra/job_logging: siamtrack   # messages on the console as text, in <output>/track.log with time
   - _self_
 
+plugins: []         # your own modules, imported first: their parts, readers, hooks, backends and baselines
+                    # (siamtrack/plugins.py); their YAML via hydra.searchpath=[file://DIR] (docs/extending.md)
 bundle: ???          # folder with bundle.json + template.onnx + search.onnx
 input: ???           # video file (cv2.VideoCapture) or folder of images (natural sort order)
 box: null            # one target: [x, y, w, h] in frame-0 pixels (0-based, continuous); "x,y,w,h" also works

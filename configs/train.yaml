@@ -10,6 +10,8 @@ defaults:
   - optional experiment: null
   - override hydra/job_logging: siamtrack   # messages on the console as text, in runs/<run_name>/train.log with time
 
+plugins: []         # your own modules, imported first: their parts, readers, hooks, backends and baselines
+                    # (siamtrack/plugins.py); their YAML via hydra.searchpath=[file://DIR] (docs/extending.md)
 # Runs land in runs/<run_name>; give a fixed name to resume with trainer.resume=auto.
 run_name: ${model.family}_${now:%Y-%m-%d_%H-%M-%S}
 seed: 0

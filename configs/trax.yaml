@@ -3,6 +3,8 @@
 # Needs the trax extra (pip install 'siamtrack[trax]'); runs on the torch-free runtime.
 # stdout carries the TraX protocol, so Hydra writes no files and logs to stderr only.
 
+plugins: []         # your own modules, imported first: their parts, readers, hooks, backends and baselines
+                    # (siamtrack/plugins.py); their YAML via hydra.searchpath=[file://DIR] (docs/extending.md)
 bundle: ???          # folder with bundle.json + ONNX files; absolute (the VOT toolkit runs trackers in a temp folder)
 multiobject: false   # announce multi-object support: one tracker per initial object, sharing one session pair
 name: null           # tracker name announced to the client (null: the bundle folder's name)

@@ -17,7 +17,7 @@ CONFIGS = ROOT / "configs"
 @pytest.mark.parametrize("overrides, message", [
     (("+trainr.max_steps=3",),
      r"^trainr: not a key of the training config \(did you mean trainer\?\); "
-     r"valid: data, model, optim, run_name, schedule, seed, trainer$"),
+     r"valid: data, model, optim, plugins, run_name, schedule, seed, trainer$"),
     (("+trainer.max_stepz=3",),
      r"^trainer\.max_stepz: not a trainer setting \(did you mean trainer\.max_steps\?\); valid: batch_size, "
      r".*, max_steps, "),

@@ -1,10 +1,13 @@
 """Shared Hydra entry-point plumbing for the ``siamtrack-*`` console scripts.
 
-The config folder is found by :mod:`siamtrack.configs`.
+The config folder is found by :mod:`siamtrack.configs`. Every app's config has
+``plugins: []``: :func:`run_hydra` imports those modules
+(:func:`siamtrack.plugins.load_plugins`) before the app's task sees the config.
 """
 
 from __future__ import annotations
 
+import functools
 import importlib.util
 import sys
 from importlib.resources.abc import Traversable
@@ -17,6 +20,7 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
 from siamtrack.configs import CONFIG_DIR, CONFIG_ENV, CONFIG_ORIGIN, CONFIG_PACKAGE, CONFIG_PATH, CONFIG_ROOT
+from siamtrack.plugins import PluginError, load_plugins
 
 #: Top-level modules of the ``train`` extra; the apps that train, export or import need all of them.
 TRAIN_MODULES = ("torch", "torchvision", "tensorboard", "onnx", "onnxscript")
@@ -178,8 +182,25 @@ class OutputFolderCheck(Callback):
             sys.exit(1)
 
 
+def with_plugins(task: Callable[[DictConfig], object]) -> Callable[[DictConfig], object]:
+    """``task`` after the config's ``plugins`` are imported; a plugin that cannot be is one ``error:`` line (exit 1).
+
+    ``functools.wraps`` keeps the task's module, from which Hydra names the job (and its log file).
+    """
+    @functools.wraps(task)
+    def run(cfg: DictConfig) -> object:
+        try:
+            load_plugins(cfg.get("plugins"))
+        except PluginError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            sys.exit(1)
+        return task(cfg)
+
+    return run
+
+
 def run_hydra(task: Callable, config_name: str) -> None:
-    """Run ``task(cfg)`` as a Hydra app composed from ``configs/<config_name>.yaml``."""
+    """Run ``task(cfg)`` as a Hydra app composed from ``configs/<config_name>.yaml``, its plugins imported first."""
     _check_config(config_name)
     sys.argv = _with_app_help(sys.argv, config_name)
-    hydra.main(config_path=CONFIG_PATH, config_name=config_name, version_base="1.3")(task)()
+    hydra.main(config_path=CONFIG_PATH, config_name=config_name, version_base="1.3")(with_plugins(task))()

@@ -31,10 +31,12 @@ from siamtrack.engine.schema import check_config_keys
 from siamtrack.engine.settings import ConfigError, check_int, check_number, from_settings
 from siamtrack.engine.trainer import OptimizerFactory, ScheduleFactory, Trainer, TrainerConfig, resolve_device
 from siamtrack.models.backbones.base import Backbone
+from siamtrack.models.registry import part_modules
+from siamtrack.plugins import PluginError, load_plugins, plugins_of_modules
 
 __all__ = ["MOVED_KEYS", "TrainSettings", "build_hooks", "build_trainer", "check_data_geometry", "check_moved_keys",
-           "check_response_size", "check_train_config", "compose_train_config", "optimizer_factory",
-           "schedule_factory"]
+           "check_response_size", "check_train_config", "compose_train_config", "network_plugins",
+           "optimizer_factory", "schedule_factory"]
 
 
 #: Settings that moved (issue 25) → where they are now. Passing an old one fails naming the new one.
@@ -233,7 +235,9 @@ class TrainSettings:
 def check_train_config(cfg: DictConfig) -> TrainSettings:
     """Every check of a composed training config that needs nothing built, in the order a user would fix them.
 
-    Moved keys, unknown keys (:func:`siamtrack.engine.schema.check_config_keys`),
+    The config's ``plugins`` are imported first (:func:`siamtrack.plugins.load_plugins`), so
+    their parts, readers and hooks are known to every check. Then moved keys, unknown keys
+    (:func:`siamtrack.engine.schema.check_config_keys`),
     ``seed``, the types and ranges of ``trainer.*``, ``optim.*`` (its keys
     against the optimiser class), ``schedule.*`` and the data crop sizes.
     ``siamtrack-train`` runs it before Hydra writes the run folder,
@@ -243,6 +247,10 @@ def check_train_config(cfg: DictConfig) -> TrainSettings:
     Raises:
         ConfigError: naming the setting.
     """
+    try:
+        load_plugins(cfg.get("plugins"))
+    except PluginError as exc:
+        raise ConfigError(str(exc)) from exc
     check_moved_keys(cfg=cfg)
     check_config_keys(cfg)
     check_int(cfg.get("seed"), "seed", 0)
@@ -253,6 +261,17 @@ def check_train_config(cfg: DictConfig) -> TrainSettings:
     schedule = schedule_factory(cfg.schedule, trainer.max_steps)
     exemplar, search = check_data_geometry(cfg.data)
     return TrainSettings(trainer, trainer_hooks, optimizer, schedule, exemplar, search)
+
+
+def network_plugins(model_cfg: Any, task: Any) -> list[str]:
+    """The plugins a checkpoint of this run must record: those defining its network's parts or its task.
+
+    Args:
+        model_cfg: The composed ``model`` node (its ``net`` tree names the parts).
+        task: The built task (its class gives the head type an export needs).
+    """
+    net = OmegaConf.to_container(model_cfg.net, resolve=True) if isinstance(model_cfg, DictConfig) else model_cfg["net"]
+    return plugins_of_modules([*part_modules(net), type(task).__module__])
 
 
 def build_trainer(cfg: DictConfig, run_dir: str | Path) -> Trainer:
@@ -276,7 +295,8 @@ def build_trainer(cfg: DictConfig, run_dir: str | Path) -> Trainer:
     val_set = instantiate(cfg.data.val) if cfg.data.get("val") is not None else None
     hooks = build_hooks(cfg, checked.trainer, checked.trainer_hooks)
     return Trainer(task, train_set, val_set, checked.trainer, checked.optimizer, checked.schedule, run_dir,
-                   config=OmegaConf.to_container(cfg, resolve=True), seed=cfg.seed, dist=dist, hooks=hooks)
+                   config=OmegaConf.to_container(cfg, resolve=True), seed=cfg.seed, dist=dist, hooks=hooks,
+                   plugins=network_plugins(cfg.model, task))
 
 
 #: What moved from here to :mod:`siamtrack.engine.pipeline` (issue 37); old imports still work, with a warning.

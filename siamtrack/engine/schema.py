@@ -23,10 +23,14 @@ config before anything is built:
 Looking a callable up runs no code that the config names and the run would not
 run anyway: a network part is found through the registry's exact names
 (:func:`siamtrack.models.registry.network_part`), any other target only inside
-the siamtrack package (its own modules, imported as ``instantiate`` would
-import them; the callable is inspected, never called). A target outside both,
-such as a user's own hook or dataset, is not looked up here: ``instantiate``
-reports a bad key when it builds it.
+the siamtrack package or a plugin the command line named (``plugins=[mypkg]``,
+:func:`siamtrack.plugins.is_trusted_target`: their modules, imported as
+``instantiate`` would import them; the callable is inspected, never called). A
+target outside those, such as a hook of a module not named in ``plugins``, is
+not looked up here: ``instantiate`` reports a bad key when it builds it. A
+``model.net`` target must be a registered network part (siamtrack's, or a
+plugin's), since ``siamtrack-export`` rebuilds the network from registered parts
+only: anything else fails here, before training, not after it.
 """
 
 from __future__ import annotations
@@ -43,13 +47,14 @@ from omegaconf import DictConfig, OmegaConf
 from siamtrack.engine.settings import ConfigError, unknown_keys
 from siamtrack.engine.trainer import TrainerConfig
 from siamtrack.models.registry import NETWORK_PARTS, network_part
+from siamtrack.plugins import is_trusted_target
 from siamtrack.runtime.bundle import INPUT_KEYS
 from siamtrack.runtime.registry import tracker_keys
 
 __all__ = ["APP_KEYS", "MODEL_KEYS", "TRAINER_KEYS", "TRAIN_KEYS", "accepted_keys", "check_config_keys"]
 
 #: Top-level keys of ``configs/train.yaml``: its own and its groups'.
-TRAIN_KEYS = ("run_name", "seed", "model", "data", "optim", "schedule", "trainer")
+TRAIN_KEYS = ("plugins", "run_name", "seed", "model", "data", "optim", "schedule", "trainer")
 #: Top-level keys the apps add, accepted but never suggested: Hydra's own node (inside an app) and
 #: ``cli``, the options of a ``siamtrack-data`` / ``siamtrack-bench`` sub-command (``+cli.<key>``).
 APP_KEYS = ("hydra", "cli")
@@ -87,11 +92,22 @@ def accepted_keys(target: Callable) -> frozenset[str] | None:
 
 
 def _network_part(target: str, where: str) -> Any:
-    return network_part(target) if target in NETWORK_PARTS else None
+    """The registered part ``target`` names; anything else in ``model.net`` is refused (export could not rebuild it)."""
+    if target not in NETWORK_PARTS and is_trusted_target(target):
+        _own_callable(target, where)  # a part registers when its module is imported, as instantiate would
+    if target in NETWORK_PARTS:
+        return network_part(target)
+    if is_trusted_target(target):
+        raise ConfigError(f"{where}={target!r} is not a network part: siamtrack-export rebuilds networks from "
+                          "registered parts only; subclass siamtrack.models.backbones.Backbone (registered by "
+                          "being one) or decorate it with siamtrack.models.registry.register_part")
+    raise ConfigError(f"{where}={target!r} is neither siamtrack's nor a plugin's: name its package on the command "
+                      f"line, plugins=[{target.split('.')[0]}], so its parts are registered (siamtrack-export "
+                      "rebuilds networks from registered parts only)")
 
 
 def _own_callable(target: str, where: str) -> Any:
-    if target.split(".")[0] != "siamtrack":
+    if not is_trusted_target(target):
         return None
     try:
         return get_object(target)
@@ -100,7 +116,8 @@ def _own_callable(target: str, where: str) -> Any:
         misspelt = cause is None or (isinstance(cause, ModuleNotFoundError) and target.startswith(cause.name or ""))
         if not misspelt:  # the module exists but failed to load (a dependency that cannot import, say)
             raise ConfigError(f"{where}={target!r} cannot be loaded: {cause}") from exc
-        raise ConfigError(f"{where}={target!r} names nothing in siamtrack ({exc}); check the spelling") from exc
+        raise ConfigError(f"{where}={target!r} names nothing in siamtrack or its plugins ({exc}); check the "
+                          "spelling") from exc
 
 
 def _check_fixed(node: Any, path: str, valid: tuple[str, ...], what: str, unlisted: tuple[str, ...] = ()) -> None:

@@ -239,6 +239,8 @@ class Trainer:
         hooks: Hooks beyond the built-in ones (EMA, staged training, hooks from config). Each
             gets a unique :attr:`Hook.name <siamtrack.engine.hooks.Hook.name>`, the key of its
             state in checkpoints (:func:`~siamtrack.engine.hooks.name_hooks`).
+        plugins: The plugins the run's network needs (:func:`siamtrack.plugins.plugins_of_modules`),
+            recorded in every checkpoint: loading one refuses unless the command line names them.
 
     Attributes:
         step: Steps done so far.
@@ -254,9 +256,11 @@ class Trainer:
 
     def __init__(self, task: Task, train_set: Dataset, val_set: Dataset | None, cfg: TrainerConfig,
                  optimizer: OptimizerFactory, schedule: ScheduleFactory, run_dir: str | Path,
-                 config: dict[str, Any], seed: int = 0, dist: DistInfo | None = None, hooks: Sequence[Hook] = ()):
+                 config: dict[str, Any], seed: int = 0, dist: DistInfo | None = None, hooks: Sequence[Hook] = (),
+                 plugins: Sequence[str] = ()):
         self.task, self.train_set, self.cfg = task, train_set, cfg
         self.run_dir, self.config, self.seed = Path(run_dir), config, seed
+        self.plugins = list(plugins)
         self.dist = dist or DistInfo()
         self.device = resolve_device(cfg.device)
         if self.device.type == "cuda" and self.dist.distributed:
@@ -383,7 +387,8 @@ class Trainer:
         if not self.dist.is_main:
             return
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        info = {"seed": self.seed, "command": self.command, "versions": package_versions(), "config": self.config}
+        info = {"seed": self.seed, "command": self.command, "versions": package_versions(), "plugins": self.plugins,
+                "config": self.config}
         (self.run_dir / "run_info.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
 
     # ------------------------------------------------------------ checkpoints
@@ -410,6 +415,7 @@ class Trainer:
             "train_seconds": self.training_seconds(),
             "command": self.command,
             "versions": package_versions(),
+            "plugins": self.plugins,
             # Where each pretrained backbone's weights came from (source, file, sha256): provenance, copied into
             # bundles; the weights themselves are in "modules".
             "pretrained": {f"{name}.{path}": record for name, m in self.modules.items()

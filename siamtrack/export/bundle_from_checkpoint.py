@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -16,6 +16,7 @@ from siamtrack.export.model_io import network_from_checkpoint
 from siamtrack.export.onnx_export import DEFAULT_OPSET, ExportSpec, export_bundle
 from siamtrack.export.parity import ParityReport
 from siamtrack.export.quantize import QuantizeConfig, quantize_bundle
+from siamtrack.plugins import load_plugins
 from siamtrack.runtime.bundle import MAX_SIDE, BundleError, BundleMeta, sha256_file
 
 
@@ -76,7 +77,8 @@ def training_provenance(checkpoint: str | Path, data: dict[str, Any], bundle_dir
     pretrained weights its backbone started from (source and sha256), training
     data config, the whole resolved config, the command line that started it
     (when ``siamtrack-train`` did), the source commit it trained with
-    (``+dirty``: uncommitted changes) and its wall seconds in the step loop; then what exported it (``exported_with``:
+    (``+dirty``: uncommitted changes), its wall seconds in the step loop and the
+    plugins its network needed; then what exported it (``exported_with``:
     :func:`~siamtrack.engine.provenance.package_versions` of this process).
     All plain data copied from the (weights-only loaded) checkpoint; nothing in
     it is ever executed.
@@ -91,8 +93,8 @@ def training_provenance(checkpoint: str | Path, data: dict[str, Any], bundle_dir
             "step": int(data["step"]), "seed": config.get("seed"), "family": config["model"]["family"],
             "commit": data.get("versions", {}).get("siamtrack_commit", "unknown"),
             "command": data.get("command"), "train_seconds": round(float(data.get("train_seconds", 0.0)), 1),
-            "pretrained": data.get("pretrained", {}), "data": config.get("data"), "config": config,
-            "exported_with": package_versions()}
+            "pretrained": data.get("pretrained", {}), "plugins": data.get("plugins", []), "data": config.get("data"),
+            "config": config, "exported_with": package_versions()}
 
 
 def synthetic_pair(spec: ExportSpec, seed: int = 12345) -> tuple[np.ndarray, np.ndarray]:
@@ -106,11 +108,14 @@ def synthetic_pair(spec: ExportSpec, seed: int = 12345) -> tuple[np.ndarray, np.
 def export_checkpoint(checkpoint: str | Path, output: str | Path, search_size: int | None = None,
                       tracker_overrides: dict[str, Any] | None = None, opset: int = DEFAULT_OPSET,
                       tolerance: float = 1e-4, quantize: str | None = None,
-                      quantize_config: QuantizeConfig | None = None) -> tuple[BundleMeta, ParityReport]:
+                      quantize_config: QuantizeConfig | None = None,
+                      plugins: Sequence[str] = ()) -> tuple[BundleMeta, ParityReport]:
     """Load a checkpoint, export its network as a bundle and check parity.
 
     The checkpoint is untrusted: its network is rebuilt through the registry
-    (:func:`~siamtrack.export.model_io.load_network`). A run trained with
+    (:func:`~siamtrack.export.model_io.load_network`), and one that records plugins
+    is refused unless ``plugins`` (or an earlier :func:`~siamtrack.plugins.load_plugins`
+    of this process, as every app's ``plugins=`` does) names them. A run trained with
     ``trainer.ema`` exports its weight average; ``bundle.json``'s
     ``source.weights`` names the checkpoint entry exported (``model``,
     ``model_ema``, ``generator_ema``, ...). ``output`` changes only if
@@ -123,12 +128,18 @@ def export_checkpoint(checkpoint: str | Path, output: str | Path, search_size: i
             (:func:`siamtrack.export.quantize.quantize_bundle`), after the fp32
             parity check passed.
         quantize_config: Calibration settings for ``quantize="int8"``.
+        plugins: Plugin modules to import first (:func:`siamtrack.plugins.load_plugins`), e.g. the
+            package whose backbone the run trained.
 
     Returns:
         ``(the bundle's typed bundle.json, fp32 parity report)``.
+
+    Raises:
+        siamtrack.plugins.PluginError: for a plugin the checkpoint needs that was not named (nothing written).
     """
     if quantize not in (None, "fp32", "int8"):
         raise ValueError(f"quantize must be null, 'fp32' or 'int8', got {quantize!r}")
+    load_plugins(plugins)
     data = load_checkpoint(checkpoint)
     model, config, weights = network_from_checkpoint(data, f"checkpoint {checkpoint}")
     spec = spec_from_config(config, search_size, tracker_overrides, opset, tolerance)

@@ -11,6 +11,7 @@ from torch import nn
 from siamtrack.engine.checkpoint import CheckpointError, load_checkpoint
 from siamtrack.export.bounded_build import build_checked, file_values
 from siamtrack.models.registry import build_network
+from siamtrack.plugins import check_required_plugins
 
 
 def network_from_config(config: dict[str, Any], where: str) -> nn.Module:
@@ -60,6 +61,7 @@ def load_network(checkpoint: str | Path, module: str | None = None) -> tuple[nn.
         entry of the checkpoint's modules that was loaded, e.g. "model_ema")``.
 
     Raises:
+        siamtrack.plugins.PluginError: for a checkpoint whose recorded plugins this process has not loaded.
         CheckpointError: for a missing, corrupt, non-plain or non-finite checkpoint, or weights whose
             names or shapes differ from the network its config describes (checked on the ``meta``
             device before the network is allocated, :func:`~siamtrack.export.bounded_build.build_checked`).
@@ -73,10 +75,16 @@ def network_from_checkpoint(data: dict[str, Any], where: str,
                             module: str | None = None) -> tuple[nn.Module, dict[str, Any], str]:
     """:func:`load_network` on a checkpoint payload already loaded with ``load_checkpoint`` (errors name ``where``).
 
-    The network is measured on the ``meta`` device first: its tensor names and shapes must be those of
-    the stored weights, so a config whose sizes were changed (``width: 64`` beside a narrow net's
-    tensors) fails naming the file before anything of that size is allocated.
+    The plugins the checkpoint records (its network's parts come from them) must have been named on
+    the command line, i.e. loaded by :func:`siamtrack.plugins.load_plugins`: nothing is imported
+    because the file names it. The network is then measured on the ``meta`` device: its tensor names
+    and shapes must be those of the stored weights, so a config whose sizes were changed (``width:
+    64`` beside a narrow net's tensors) fails naming the file before anything of that size is allocated.
+
+    Raises:
+        siamtrack.plugins.PluginError: naming the recorded plugins that were not loaded.
     """
+    check_required_plugins(data.get("plugins"), where)
     config = data["config"]
     model = config.get("model") if isinstance(config, dict) else None
     module = module or (model.get("export_module", "model") if isinstance(model, dict) else "model")
