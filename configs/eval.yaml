@@ -10,6 +10,7 @@
 # Sweep tracker hyper-parameters without re-exporting (Hydra multirun; summary after the last job):
 #   siamtrack-eval -m bundle=exported/demo baselines=[] tracker.window_influence=0.1,0.3 sweep.metric=auc
 defaults:
+  - backend: onnxruntime   # backend=<name>: configs/backend/<name>.yaml (onnxruntime | torch | a plugin's)
   - override hydra/job_logging: siamtrack   # messages on the console as text, in <output>/eval.log with time
   - _self_
 

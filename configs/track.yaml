@@ -3,6 +3,7 @@
 #   siamtrack-track bundle=exported/<name> input=<...> boxes=[[x,y,w,h],[x,y,w,h]] output=<dir>
 # Runs on the torch-free runtime (numpy + cv2 + onnxruntime).
 defaults:
+  - backend: onnxruntime   # backend=<name>: configs/backend/<name>.yaml (onnxruntime | torch | a plugin's)
   - override hydra/job_logging: siamtrack   # messages on the console as text, in <output>/track.log with time
   - _self_
 

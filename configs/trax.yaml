@@ -14,6 +14,7 @@ max_message_mb: 256  # a larger client message ends the session (status 1): no T
 message_timeout_s: 60  # silence in the middle of a client message that ends the session (status 1)
 
 defaults:
+  - backend: onnxruntime   # backend=<name>: configs/backend/<name>.yaml (onnxruntime | torch | a plugin's)
   - override hydra/job_logging: none
   - override hydra/hydra_logging: none
   - _self_

@@ -66,3 +66,52 @@ def test_a_backend_named_by_module_path_is_imported_on_first_use(toy_bundle, mon
 
     backend = create_backend("lazy", toy_bundle, load_bundle_meta(toy_bundle))
     assert type(backend).__name__ == "Echo" and callable(BACKENDS["lazy"])
+
+
+class Strict:
+    """A test backend with named options only (so the registry can tell an option it does not take)."""
+
+    def __init__(self, bundle_dir, meta, device: str = "cpu") -> None:
+        self.inner, self.device = OrtBackend(bundle_dir, meta, threads=1), device
+
+    def template(self, exemplar):
+        return self.inner.template(exemplar)
+
+    def search(self, crops, template_outputs):
+        return self.inner.search(crops, template_outputs)
+
+
+def test_register_backend_decorates_a_factory_and_returns_it(monkeypatch):
+    monkeypatch.setattr("siamtrack.runtime.backends.BACKENDS", dict(BACKENDS))
+    from siamtrack.runtime import backends
+
+    assert backends.register_backend("strict")(Strict) is Strict
+    assert backends.BACKENDS["strict"] is Strict and "strict" in backends.backend_names()
+
+
+def test_an_option_the_backend_does_not_take_is_refused_naming_its_options(toy_bundle, monkeypatch):
+    from siamtrack.runtime.backends import backend_options
+
+    monkeypatch.setitem(BACKENDS, "strict", Strict)
+    assert backend_options("strict") == ("device",) and backend_options("onnxruntime") == ("providers", "threads")
+    with pytest.raises(ValueError, match=r"backend 'strict' takes no option\(s\) \['threads'\]; its options: "
+                                         r"\['device'\]"):
+        load_tracker(toy_bundle, backend="strict", threads=1)
+    assert load_tracker(toy_bundle, backend="strict", device="dsp").backend.device == "dsp"
+
+
+def test_the_apps_helper_reads_a_backend_node_and_the_threads_shorthand(toy_bundle, monkeypatch):
+    from siamtrack.runtime.settings import app_backend, backend_settings, bundle_tracker_factory
+
+    monkeypatch.setitem(BACKENDS, "strict", Strict)
+    assert backend_settings({"name": "strict", "device": "dsp"}) == ("strict", {"device": "dsp"})
+    assert backend_settings("onnxruntime", threads=2, providers=["CPUExecutionProvider"]) == (
+        "onnxruntime", {"threads": 2, "providers": ["CPUExecutionProvider"]})
+    assert backend_settings("strict", {"device": "x"}) == ("strict", {"device": "x"})  # bench's backend_options
+    with pytest.raises(ValueError, match=r"unknown backend 'tensorrt'; known backends: \[.*'onnxruntime'"):
+        backend_settings({"name": "tensorrt"})
+    with pytest.raises(ValueError, match=r"backend names no backend .*; give backend=<name>, one of \["):
+        backend_settings({"device": "dsp"})
+    settings = app_backend({"backend": {"name": "strict", "device": "dsp"}, "threads": None, "providers": None})
+    tracker = bundle_tracker_factory(toy_bundle, **settings)()
+    assert isinstance(tracker.backend, Strict) and tracker.backend.device == "dsp"

@@ -22,9 +22,12 @@ except ModuleNotFoundError:  # Python 3.10
     tomllib = pytest.importorskip("tomli")
 
 SCRIPTS = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["scripts"]
-#: Apps composing configs/train.yaml: its groups are theirs. The others compose a config with no group.
+#: Apps composing configs/train.yaml: its groups are theirs. The others compose a config with no group, or
+#: groups of their own (APP_GROUPS).
 TRAIN_CONFIG_APPS = {"siamtrack-train", "siamtrack-bench", "siamtrack-data"}
 TRAIN_GROUPS = ("model", "data", "optim", "schedule", "trainer", "experiment")
+#: The runtime apps' own group: backend=<name> (configs/backend/).
+APP_GROUPS = {"siamtrack-track": ("backend",), "siamtrack-eval": ("backend",), "siamtrack-trax": ("backend",)}
 #: Apps with no Hydra config (argparse): their help lists their commands instead of config groups.
 ARGPARSE_APPS = {"siamtrack-weights": ("list", "fetch", "path")}
 
@@ -39,9 +42,9 @@ def run_script(name: str, *args: str, monkeypatch, capsys) -> tuple[int, str, st
     return exited.value.code or 0, out, err
 
 
-def group_lines() -> list[str]:
-    """``group: a, b`` for train.yaml's groups, options from the configs folder."""
-    return [f"{g}: {', '.join(sorted(p.stem for p in (ROOT / 'configs' / g).glob('*.yaml')))}" for g in TRAIN_GROUPS]
+def group_lines(groups=TRAIN_GROUPS) -> list[str]:
+    """``group: a, b`` for ``groups`` (train.yaml's by default), options from the configs folder."""
+    return [f"{g}: {', '.join(sorted(p.stem for p in (ROOT / 'configs' / g).glob('*.yaml')))}" for g in groups]
 
 
 def test_every_app_is_a_console_script():
@@ -65,7 +68,11 @@ def test_help_lists_the_apps_own_groups_on_stdout(name, monkeypatch, capsys):
         assert all(command in usage for command in ARGPARSE_APPS[name]) and listed == []
     else:
         groups = out.split("== Configuration groups", 1)[1].split("== Config (", 1)[0]
-        assert "composes no group" in groups
+        own = group_lines(APP_GROUPS.get(name, ()))
+        if own:
+            assert [line for line in groups.splitlines() if ":" in line] == own
+        else:
+            assert "composes no group" in groups
         assert listed == []  # train.yaml's model/data/optim/trainer are not this app's
 
 

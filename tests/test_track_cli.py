@@ -168,3 +168,18 @@ def test_parse_boxes_forms() -> None:
         np.testing.assert_allclose(parse_boxes(given), expected)
     with pytest.raises(ValueError, match=r"boxes must be \[\[x,y,w,h\]"):
         parse_boxes("[[1,2,3,4],[5,6,x,8]]")
+
+
+def test_track_cli_backend_is_chosen_by_name_and_an_unknown_one_lists_the_known(clip: dict, tmp_path: Path) -> None:
+    x, y, w, h = clip["boxes"][0]
+    common = [f"bundle={clip['bundle']}", f"input={clip['folder']}", f"box=[{x},{y},{w},{h}]", "show_progress=false"]
+    same = _run(*common, f"output={tmp_path / 'ort'}", "backend=onnxruntime", "threads=1")
+    assert same.returncode == 0, same.stderr
+    unknown = _run(*common, f"output={tmp_path / 'x'}", "backend=tensorrt")
+    assert unknown.returncode != 0 and "Could not find 'backend/tensorrt'" in unknown.stderr
+    assert re.search(r"Available options in 'backend':\s+onnxruntime\s+torch", unknown.stderr), unknown.stderr
+    # the torch backend takes a checkpoint, not onnxruntime's threads: the option is refused by name
+    refused = _run(*common, f"output={tmp_path / 't'}", "backend=torch", "threads=1")
+    assert refused.returncode == 1 and "Traceback" not in refused.stderr
+    assert "error: backend 'torch' takes no option(s) ['threads']; its options: ['model', 'checkpoint']" in \
+        refused.stderr, refused.stderr

@@ -5,7 +5,9 @@ code on the PyTorch model of an explicitly given ``checkpoint=``; the bundle's
 recorded source is never loaded on its own) follows the same synthetic clip at each
 thread count; the trackers run round-robin, clip by clip, for ``rounds`` rounds
 so all see the same machine load. Per frame the ``update`` call is timed: crop,
-inference and post-processing. FLOPs per frame (from
+inference and post-processing. The bundles run on ``backend`` (onnxruntime unless
+``backend=<name> backend_options={...}`` say otherwise, through the apps' helper
+:func:`~siamtrack.runtime.settings.bundle_tracker_factory`). FLOPs per frame (from
 ``torch.utils.flop_counter`` on the search branch with the bundle's scale
 count) against the matrix-product peak measured in the same run give the
 fraction of the compute limit reached.
@@ -26,8 +28,10 @@ from siamtrack.bench.report import format_table, write_json
 from siamtrack.data.sequences import render_sequence
 from siamtrack.engine.checkpoint import CheckpointError
 from siamtrack.models.registry import UnsafeConfigError
+from siamtrack.plugins import PluginError
 from siamtrack.runtime import BundleError, BundleMeta, load_bundle_meta, load_tracker
 from siamtrack.runtime.loop import run_tracker
+from siamtrack.runtime.settings import backend_settings, bundle_tracker_factory
 from siamtrack.runtime.siamfc import ScoreMapParams
 
 __all__ = ["frame_latencies", "search_flops_per_frame", "bench_runtime"]
@@ -90,14 +94,20 @@ def _source_model(recorded: Mapping[str, Any] | None,
     return model.eval(), str(checkpoint), note
 
 
-def _profile(bundle: str, seq, threads: int, lines: int = 28) -> str | None:
+def _bundle_trackers(opts, threads: int) -> Callable[[str], Any]:
+    """``bundle -> a fresh tracker`` on the backend of ``opts`` (a new backend per tracker, as each round times)."""
+    backend, options = opts.get("backend") or "onnxruntime", opts.get("backend_options")
+    return lambda bundle: bundle_tracker_factory(bundle, backend, options, threads=threads)()
+
+
+def _profile(bundle: str, seq, threads: int, make: Callable[[str], Any], lines: int = 28) -> str | None:
     """pyinstrument's call tree of one pass of ``bundle``'s tracker over ``seq`` (top ``lines`` lines)."""
     try:
         from pyinstrument import Profiler
     except ImportError:
         print("profile=true needs pyinstrument (pip install pyinstrument, or the dev extra)")
         return None
-    tracker = load_tracker(bundle, threads=threads)
+    tracker = make(bundle)
     profiler = Profiler(interval=0.0005)
     profiler.start()
     frame_latencies(tracker, seq)
@@ -117,12 +127,14 @@ def bench_runtime(cfg) -> dict[str, Any]:
                          "[threads=[1,2]] [frames=60] [rounds=3] [checkpoint=<pt>]")
     try:
         metas = {b: load_bundle_meta(b) for b in bundles}
-    except BundleError as exc:  # a missing, malformed or modified bundle: one line naming it
+        backend, _ = backend_settings(opts.get("backend") or "onnxruntime", opts.get("backend_options"))
+    except (BundleError, ValueError) as exc:  # a missing, malformed or modified bundle, an unknown backend
         raise SystemExit(f"error: {exc}") from exc
+    engine = "ort" if backend == "onnxruntime" else backend
     first = metas[bundles[0]]
     try:
         model, source, note = _source_model(first.source, opts.checkpoint) if opts.torch else (None, None, None)
-    except (CheckpointError, UnsafeConfigError, KeyError) as exc:
+    except (CheckpointError, UnsafeConfigError, PluginError, KeyError) as exc:
         raise SystemExit(f"error: checkpoint={opts.checkpoint}: {exc}") from exc
     if note:
         print(note)
@@ -132,10 +144,10 @@ def bench_runtime(cfg) -> dict[str, Any]:
     rows = []
     for threads in [int(t) for t in opts.threads]:
         torch.set_num_threads(threads)
+        make = _bundle_trackers(opts, threads)
         makers: dict[str, Callable[[], Any]] = {
-            f"{Path(b).name} ({metas[b].precision_label} ort)": (lambda b=b: load_tracker(b, threads=threads))
-            for b in bundles}
-        precision_of = {f"{Path(b).name} ({metas[b].precision_label} ort)": metas[b].precision_label
+            f"{Path(b).name} ({metas[b].precision_label} {engine})": (lambda b=b: make(b)) for b in bundles}
+        precision_of = {f"{Path(b).name} ({metas[b].precision_label} {engine})": metas[b].precision_label
                         for b in bundles}
         if model is not None:
             makers["torch eager (fp32)"] = lambda: load_tracker(bundles[0], backend="torch", model=model)
@@ -174,8 +186,9 @@ def bench_runtime(cfg) -> dict[str, Any]:
                               ("x_torch", "x torch", ".2f"), ("gflops", "GFLOP/s", ".1f"),
                               ("peak_gflops", "peak", ".0f"), ("fraction_of_peak", "of peak", ".1%")]))
     print("peak: torch fp32 matmul for fp32 trackers, onnxruntime MatMulInteger (u8 x s8) for int8 ones")
-    profile = _profile(bundles[0], seq, max(int(t) for t in opts.threads)) if opts.profile else None
-    record = {"command": "runtime", "profile": profile, "bundles": bundles, "checkpoint": source,
+    most = max(int(t) for t in opts.threads)
+    profile = _profile(bundles[0], seq, most, _bundle_trackers(opts, most)) if opts.profile else None
+    record = {"command": "runtime", "profile": profile, "bundles": bundles, "backend": backend, "checkpoint": source,
               "checkpoint_note": note, "frames": int(opts.frames),
               "gflop_per_frame": None if flops is None else flops / 1e9, "rows": rows}
     write_json(opts.out, record)

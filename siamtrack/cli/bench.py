@@ -7,6 +7,7 @@ Usage::
     siamtrack-bench runtime bundle=exported/demo [bundle=[exported/a,exported/b]] [threads=[1,2]] [frames=60] [profile=true]
                             [checkpoint=runs/<run>/checkpoints/step_XXXXXXXX.pt]  # torch baseline: only from an
                             # explicit checkpoint (bundle.json's recorded source is never followed on its own)
+                            [backend=<name>] [backend_options={key:value}]  # the bundles' backend (onnxruntime)
 
 Every command prints a table; ``out=<file.json>`` also writes the figures and
 the machine they were measured on. The measurements live in
@@ -30,7 +31,8 @@ COMMANDS = {
               "training pairs/s, GFLOP/s and fraction of a matmul peak per precision x memory format"),
     "runtime": (bench_runtime, {"bundle": "null", "checkpoint": "null", "threads": "[1,2]", "frames": 60,
                                 "rounds": 3, "clip_seed": 7, "frame_size": "[288,384]", "torch": "true",
-                                "profile": "false", "out": "null"},
+                                "profile": "false", "out": "null", "backend": "onnxruntime",
+                                "backend_options": "{}"},
                 "per-frame latency and fps of bundles (onnxruntime) and, with checkpoint=, the torch eager tracker"),
 }
 

@@ -56,6 +56,7 @@ from siamtrack.eval.report import print_table, save_csv, save_json, save_plots
 from siamtrack.eval.runner import Tracker, check_workers, evaluate_trackers
 from siamtrack.eval.vot import VotSettings
 from siamtrack.runtime.bundle import BundleError
+from siamtrack.runtime.settings import app_backend
 
 log = logging.getLogger(__name__)
 
@@ -169,10 +170,9 @@ def build_trackers_with_info(cfg: DictConfig) -> tuple[dict[str, Callable[[], Tr
     if bundles:
         from siamtrack.eval.bundles import BundleTrackerFactory
 
-        providers = list(cfg.providers) if cfg.providers else None
         for i, bundle in enumerate(bundles):
-            factory = BundleTrackerFactory(bundle, overrides, providers=providers, threads=cfg.threads,
-                                           allow_new_keys=bool(cfg.get("tracker_allow_new", False)))
+            factory = BundleTrackerFactory(bundle, overrides, allow_new_keys=bool(cfg.get("tracker_allow_new", False)),
+                                           **app_backend(cfg))
             name = _unique_name(names[i] if names else Path(bundle).name, trackers)
             trackers[name], info[name] = factory, factory.info()
     elif overrides:
@@ -211,7 +211,7 @@ def _task_overrides() -> list[str]:
 def _eval(cfg: DictConfig) -> None:
     try:
         trackers, info = build_trackers_with_info(cfg)  # before loading data: config errors should be cheap
-    except BundleError as exc:  # a missing, malformed or modified bundle: one line naming it
+    except (BundleError, ValueError) as exc:  # a bad bundle, an unknown backend, ...: one line naming it
         sys.exit(f"error: {exc}")
     workers = check_workers(cfg.workers)
     vot = vot_settings(cfg)

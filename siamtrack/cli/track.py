@@ -25,9 +25,13 @@ and listed in ``skipped_frames.txt``). When tracking stops at a frame for any
 reason, the boxes and scores of the frames before it are written (and the video
 so far kept) before the command exits with an error.
 
+``backend=<name>`` picks the backend (``configs/backend/<name>.yaml``:
+``onnxruntime``, the default; ``torch``; a plugin's); ``threads`` and
+``providers`` are the onnxruntime options.
+
 Only the tracking calls (``init``/``update``) are timed for the reported FPS:
 decoding, drawing and video writing are left out. This module imports the
-torch-free runtime only.
+torch-free runtime only (a ``torch`` backend imports torch when asked for).
 """
 
 from __future__ import annotations
@@ -44,9 +48,10 @@ from tqdm import tqdm
 
 from siamtrack.cli._hydra import run_hydra
 from siamtrack.geometry import validate_box
-from siamtrack.runtime import BundleError, BundleMeta, load_bundle_meta, load_tracker, tracker_factory
+from siamtrack.runtime import BundleError, BundleMeta, load_bundle_meta
 from siamtrack.runtime.loop import TrackingAborted, TrackRun, run_tracker
 from siamtrack.runtime.multi import MultiTargetConfig, MultiTargetController, TargetState, validate_boxes
+from siamtrack.runtime.settings import app_backend, bundle_tracker_factory
 from siamtrack.runtime.video import FrameReader, VideoSink, draw_box, target_colour
 
 __all__ = ["MultiTrackResult", "parse_box", "parse_boxes", "track_multi", "write_multi_results", "write_results",
@@ -223,11 +228,11 @@ def _keeping_partial(run: Callable[[], TrackRun], write: Callable[[TrackRun, Pat
         progress.close()
 
 
-def _track_many(cfg, boxes: np.ndarray, reader: FrameReader, output: Path, providers) -> MultiTrackResult:
+def _track_many(cfg, boxes: np.ndarray, reader: FrameReader, output: Path) -> MultiTrackResult:
     """Several targets: one tracker each on a shared backend, driven by the controller."""
     meta = load_bundle_meta(cfg.bundle)
     config = _multi_config(cfg, meta)  # settings errors before the sessions load
-    make_tracker = tracker_factory(cfg.bundle, meta=meta, providers=providers, threads=cfg.threads)
+    make_tracker = bundle_tracker_factory(cfg.bundle, meta=meta, **app_backend(cfg))
     controller = MultiTargetController(make_tracker, config)
     progress = tqdm(total=len(reader) or None, unit="frame", disable=not cfg.show_progress)
     with VideoSink(output / "tracked.mp4", fps=reader.fps) as sink:
@@ -281,14 +286,13 @@ def _run_track(cfg) -> None:
     reader = FrameReader(cfg.input, on_bad_frame=cfg.get("on_bad_frame", "error"))
     output = Path(cfg.output)
     output.mkdir(parents=True, exist_ok=True)
-    providers = list(cfg.providers) if cfg.get("providers") else None
     if len(boxes) > 1:
-        result = _track_many(cfg, boxes, reader, output, providers)
+        result = _track_many(cfg, boxes, reader, output)
         _report_skipped(reader, output)
         log.info(f"tracked {len(boxes)} targets over {len(result.boxes)} frames at {result.fps:.1f} FPS "
                  f"(tracking time only); results in {output}")
         return
-    tracker = load_tracker(cfg.bundle, providers=providers, threads=cfg.threads)
+    tracker = bundle_tracker_factory(cfg.bundle, **app_backend(cfg))()
 
     progress = tqdm(total=len(reader) or None, unit="frame", disable=not cfg.show_progress)
     with VideoSink(output / "tracked.mp4", fps=reader.fps) as sink:

@@ -35,14 +35,15 @@ toolkit's default, or the TCP port in ``TRAX_SOCKET`` (``socket = true`` in
   larger than ``max_message_mb`` (256) ends the session with status 1 and a
   one-line reason, where vot-trax's own reader would spin and crash.
 
-Runs on the torch-free runtime (numpy + cv2 + onnxruntime) only.
+``backend=<name>`` picks the backend (``configs/backend/<name>.yaml``; default
+``onnxruntime``). Runs on the torch-free runtime (numpy + cv2 + onnxruntime) only.
 """
 
 from __future__ import annotations
 
 import logging
 from pathlib import Path
-from typing import Callable, NoReturn, Sequence
+from typing import Callable, NoReturn
 
 import cv2
 import numpy as np
@@ -51,7 +52,8 @@ from omegaconf import OmegaConf
 from siamtrack.cli._hydra import run_hydra
 from siamtrack.cli.trax_guard import open_server
 from siamtrack.geometry import validate_box
-from siamtrack.runtime import BundleError, Tracker, load_bundle_meta, tracker_factory
+from siamtrack.runtime import BundleError, Tracker, load_bundle_meta
+from siamtrack.runtime.settings import app_backend, bundle_tracker_factory
 
 try:
     import trax
@@ -239,14 +241,13 @@ def _serve(cfg) -> None:
         raise SystemExit(f"siamtrack-trax: error: missing required setting(s) {', '.join(missing)}; {_USAGE}")
     if trax is None:
         raise SystemExit(f"siamtrack-trax: error: {_INSTALL}")
-    providers: Sequence[str] | None = list(cfg.providers) if cfg.get("providers") else None
     # Load and verify the bundle before the handshake, so a bad one fails with no half-open session.
     try:
         bundle = _bundle_path(str(cfg.bundle))
         meta = load_bundle_meta(bundle)
         # One session pair for every object and re-initialisation; an unknown head type fails here,
         # not at the first initialize.
-        make_tracker = tracker_factory(bundle, meta=meta, providers=providers, threads=cfg.threads)
+        make_tracker = bundle_tracker_factory(bundle, meta=meta, **app_backend(cfg))
     except ValueError as err:  # BundleError is one
         raise SystemExit(f"siamtrack-trax: error: {err}") from err
 

@@ -10,16 +10,23 @@ name (:func:`create_backend`):
 
 * a module ``siamtrack/runtime/backends/<name>.py`` that defines ``BACKEND``
   is found by its file name: adding a runtime backend is that one new file;
-* a backend that lives elsewhere is listed in :data:`BACKENDS` (or given to
-  :func:`register_backend`) as ``"module:attribute"``, imported the first time
-  it is asked for. That is how the torch backend is known without the runtime
-  ever importing torch.
+* a backend that lives elsewhere registers itself where it is defined
+  (``@register_backend("<name>")``, e.g. in a plugin module named by an app's
+  ``plugins=[...]``), or is listed in :data:`BACKENDS` as ``"module:attribute"``,
+  imported the first time it is asked for. That is how the torch backend is
+  known without the runtime ever importing torch.
+
+A backend's options are its factory's keyword arguments after ``(bundle_dir,
+meta)``: :func:`create_backend` refuses any other, naming the ones it takes.
+The apps pick a backend with ``backend=<name>`` (``configs/backend/<name>.yaml``:
+its name and options; :mod:`siamtrack.runtime.settings`).
 """
 
 from __future__ import annotations
 
 import importlib
 import importlib.util
+import inspect
 import pkgutil
 from pathlib import Path
 from typing import Any, Callable, Protocol, runtime_checkable
@@ -28,8 +35,8 @@ import numpy as np
 
 from siamtrack.runtime.bundle import BundleMeta
 
-__all__ = ["BACKENDS", "Backend", "BackendFactory", "backend_names", "create_backend", "get_backend",
-           "register_backend"]
+__all__ = ["BACKENDS", "Backend", "BackendFactory", "backend_names", "backend_options", "create_backend",
+           "get_backend", "register_backend"]
 
 
 @runtime_checkable
@@ -68,15 +75,28 @@ BackendFactory = Callable[..., Backend]
 BACKENDS: dict[str, BackendFactory | str] = {"torch": "siamtrack.export.torch_backend:TorchBackend"}
 
 
-def register_backend(name: str, factory: BackendFactory | str) -> None:
-    """Make ``name`` usable as ``load_tracker(..., backend=name)``.
+def register_backend(name: str, factory: BackendFactory | str | None = None) -> Any:
+    """Make ``name`` usable as ``load_tracker(..., backend=name)`` and as the apps' ``backend=<name>``.
+
+    A module-level call, or a decorator on the factory (``@register_backend("tensorrt")``)
+    in the file that defines it.
 
     Args:
         name: Backend name.
         factory: ``(bundle_dir, meta, **options) -> Backend``, or ``"module:attribute"``
-            naming one (imported only when the backend is used).
+            naming one (imported only when the backend is used); ``None``: return a decorator.
+
+    Returns:
+        ``None``, or (without ``factory``) the decorator, which returns the factory unchanged.
     """
+    if factory is None:
+        def decorate(fn: BackendFactory) -> BackendFactory:
+            BACKENDS[name] = fn
+            return fn
+
+        return decorate
     BACKENDS[name] = factory
+    return None
 
 
 def _package_modules() -> list[str]:
@@ -107,6 +127,25 @@ def get_backend(name: str) -> BackendFactory:
     return entry
 
 
+def backend_options(name: str) -> tuple[str, ...] | None:
+    """The options backend ``name`` takes: its factory's keyword arguments after ``(bundle_dir, meta)``.
+
+    Returns:
+        Their names, or ``None`` when the factory takes ``**options`` (anything) or has no signature.
+
+    Raises:
+        ValueError: for an unknown backend name.
+    """
+    factory = get_backend(name)
+    try:
+        parameters = list(inspect.signature(factory).parameters.values())[2:]
+    except (TypeError, ValueError):  # a builtin without a signature
+        return None
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters):
+        return None
+    return tuple(p.name for p in parameters if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY))
+
+
 def create_backend(name: str, bundle_dir: str | Path | None, meta: BundleMeta, **options: Any) -> Backend:
     """Build backend ``name`` for a verified bundle.
 
@@ -118,6 +157,12 @@ def create_backend(name: str, bundle_dir: str | Path | None, meta: BundleMeta, *
             torch: ``model`` or ``checkpoint``).
 
     Raises:
-        ValueError: for an unknown backend name.
+        ValueError: for an unknown backend name (listing the known ones), or an option the backend
+            does not take (listing the ones it does).
     """
-    return get_backend(name)(bundle_dir, meta, **options)
+    factory = get_backend(name)
+    known = backend_options(name)
+    unknown = sorted(set(options) - set(known)) if known is not None else []
+    if unknown:
+        raise ValueError(f"backend {name!r} takes no option(s) {unknown}; its options: {list(known)}")
+    return factory(bundle_dir, meta, **options)
