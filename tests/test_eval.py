@@ -94,6 +94,31 @@ def test_make_baseline():
         TemplateMatchingTracker(search_factor=1.0)
 
 
+def test_a_registered_baseline_is_built_by_name_with_the_eval_settings_it_names(monkeypatch):
+    from omegaconf import OmegaConf
+
+    from siamtrack.cli.eval import _baseline_factory
+    from siamtrack.eval import baselines
+
+    # The registry is process-wide: registered into copies, put back after the test.
+    monkeypatch.setattr(baselines, "_REGISTERED", dict(baselines._REGISTERED))  # noqa: SLF001
+    monkeypatch.setattr(baselines, "BASELINES", dict(baselines.BASELINES))
+
+    @baselines.register_baseline("wide_static", settings={"factor": "wide_factor"})
+    class WideStatic(StaticTracker):
+        def __init__(self, factor: float = 1.0):
+            super().__init__()
+            self.factor = factor
+
+    assert baselines.make_baseline("wide_static").factor == 1.0 and "wide_static" in baselines.available_baselines()
+    assert baselines.baseline_settings("wide_static") == {"factor": "wide_factor"}
+    make = _baseline_factory("wide_static", OmegaConf.create({"wide_factor": 3.0}))
+    assert isinstance(make(), WideStatic) and make().factor == 3.0
+    assert _baseline_factory("wide_static", OmegaConf.create({"wide_factor": None}))().factor == 1.0  # null: default
+    with pytest.raises(ValueError, match=r"unknown baseline 'nope'; choose from \[.*'wide_static'"):
+        _baseline_factory("nope", OmegaConf.create({}))
+
+
 # ----------------------------------------------------------------------------- runner
 
 

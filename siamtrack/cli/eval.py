@@ -49,8 +49,7 @@ from siamtrack.cli._hydra import run_hydra
 from siamtrack.data.readers import LoadReport, apply_attributes, load_attributes
 from siamtrack.data.registry import Reader, reader_of
 from siamtrack.data.sequence import Sequence
-from siamtrack.eval.baselines import (BASELINES, NanoTrackTracker, TemplateMatchingTracker, available_opencv_trackers,
-                                     make_baseline)
+from siamtrack.eval.baselines import available_opencv_trackers, baseline_settings, make_baseline
 from siamtrack.eval.detection import DetectionSettings
 from siamtrack.eval.report import print_table, save_csv, save_json, save_plots
 from siamtrack.eval.runner import Tracker, check_workers, evaluate_trackers
@@ -129,14 +128,10 @@ def _baseline_names(cfg: DictConfig) -> list[str]:
 
 
 def _baseline_factory(name: str, cfg: DictConfig) -> Callable[[], Tracker]:
-    if BASELINES.get(name) is TemplateMatchingTracker:
-        return functools.partial(make_baseline, name, search_factor=float(cfg.ncc_search_factor))
-    if BASELINES.get(name) is NanoTrackTracker:
-        model_dir = cfg.get("nanotrack_dir")
-        make_baseline(name, model_dir=model_dir)  # fail now on an unset or incomplete folder
-        return functools.partial(make_baseline, name, model_dir=model_dir)
-    make_baseline(name)  # fail now, before any tracking, on an unknown or unavailable name
-    return functools.partial(make_baseline, name)
+    """Fresh trackers of baseline ``name``, its arguments from the settings it registered (``ncc_search_factor``)."""
+    kwargs = {arg: cfg.get(key) for arg, key in baseline_settings(name).items() if cfg.get(key) is not None}
+    make_baseline(name, **kwargs)  # fail now, before any tracking: an unavailable one, an unset nanotrack_dir
+    return functools.partial(make_baseline, name, **kwargs)
 
 
 def _tracker_overrides(cfg: DictConfig) -> dict:

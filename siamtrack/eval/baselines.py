@@ -20,6 +20,12 @@ All follow the tracker protocol of :mod:`siamtrack.runtime`:
   GOT-10k, LaSOT, COCO, ...) with its two ONNX files from a folder the caller
   names (``siamtrack-eval nanotrack_dir=<folder>``; siamtrack ships and downloads
   neither). A peer to measure against, never a training signal.
+
+Each registers itself where it is defined (:func:`register_baseline`: a decorator,
+or a module-level call for the classical trackers the runtime owns), with the
+``siamtrack-eval`` settings that fill its arguments and, where it depends on the
+OpenCV build, when it is available. A baseline of a plugin (``plugins=[mypkg]``)
+registers the same way and is then ``siamtrack-eval baselines=[<name>]``.
 """
 
 from __future__ import annotations
@@ -27,8 +33,10 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import functools
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable, TypeVar
 
 import cv2
 import numpy as np
@@ -42,9 +50,63 @@ from siamtrack.runtime.classical.feature_fusion import FeatureFusionDetector
 from siamtrack.runtime.classical.kernel_hog import KernelHOGTracker
 
 __all__ = ["StaticTracker", "TemplateMatchingTracker", "OpenCVTracker", "NanoTrackTracker", "OPENCV_TRACKERS",
-           "available_opencv_trackers", "available_baselines", "BASELINES", "make_baseline"]
+           "available_opencv_trackers", "available_baselines", "Baseline", "BASELINES", "baseline_settings",
+           "make_baseline", "register_baseline"]
+
+F = TypeVar("F", bound=Callable[..., object])
 
 
+@dataclass(frozen=True)
+class Baseline:
+    """A registered baseline.
+
+    Attributes:
+        name: Its name in ``siamtrack-eval baselines=[...]``.
+        factory: ``factory(**kwargs) -> tracker`` (``init(frame, box)``, ``update(frame) -> (box, score)``).
+        settings: Factory keyword → the ``siamtrack-eval`` setting that fills it when set
+            (``ncc``: ``search_factor`` ← ``ncc_search_factor``).
+        available: Whether this install can build it (an OpenCV tracker of this build).
+    """
+
+    name: str
+    factory: Callable[..., object]
+    settings: Mapping[str, str] = field(default_factory=dict)
+    available: Callable[[], bool] = field(default=lambda: True, compare=False)
+
+
+#: Every registered baseline by name (:func:`register_baseline`), in registration order.
+_REGISTERED: dict[str, Baseline] = {}
+#: Name → factory of every registered baseline (OpenCV ones whether or not this build has them;
+#: :func:`available_baselines` filters).
+BASELINES: dict[str, Callable[..., object]] = {}
+
+
+def register_baseline(name: str, factory: F | None = None, *, settings: Mapping[str, str] | None = None,
+                      available: Callable[[], bool] | None = None) -> Any:
+    """Make ``name`` a baseline of ``siamtrack-eval`` and :func:`make_baseline`.
+
+    A decorator on the tracker class (``@register_baseline("ncc", settings={...})``), or a
+    module-level call with ``factory``.
+
+    Args:
+        name: The baseline's name.
+        factory: ``factory(**kwargs) -> tracker``; ``None``: return a decorator.
+        settings: Factory keyword → ``siamtrack-eval`` setting (see :class:`Baseline`).
+        available: ``() -> bool``: whether this install can build it (default: always).
+
+    Returns:
+        ``factory``, or the decorator (which returns the class unchanged).
+    """
+    def register(fn: F) -> F:
+        entry = Baseline(name, fn, dict(settings or {}), available or (lambda: True))
+        _REGISTERED[name] = entry
+        BASELINES[name] = fn
+        return fn
+
+    return register if factory is None else register(factory)
+
+
+@register_baseline("static")
 class StaticTracker:
     """Stays at the initial box forever; the score is always 0 (it knows nothing)."""
 
@@ -72,6 +134,7 @@ class StaticTracker:
         return self._box.copy(), 0.0
 
 
+@register_baseline("ncc", settings={"search_factor": "ncc_search_factor"})
 class TemplateMatchingTracker:
     """Normalised cross-correlation of the first-frame template, fixed size.
 
@@ -167,19 +230,21 @@ def _opencv_factory(name: str) -> Callable[[], object] | None:
     return None
 
 
+def _opencv_available(name: str) -> bool:
+    """Whether this OpenCV build can construct tracker ``name`` of :data:`OPENCV_TRACKERS`."""
+    create = _opencv_factory(name)
+    if create is None:
+        return False
+    try:  # a constructor may exist but fail at run time (e.g. a stub); probe it once
+        create()
+    except cv2.error:
+        return False
+    return True
+
+
 def available_opencv_trackers() -> list[str]:
     """Names from :data:`OPENCV_TRACKERS` that this OpenCV build can construct."""
-    out = []
-    for name in OPENCV_TRACKERS:
-        create = _opencv_factory(name)
-        if create is None:
-            continue
-        try:  # a constructor may exist but fail at run time (e.g. a stub); probe it once
-            create()
-        except cv2.error:
-            continue
-        out.append(name)
-    return out
+    return [name for name in OPENCV_TRACKERS if _opencv_available(name)]
 
 
 def _c_library_srand() -> Callable[[int], None] | None:
@@ -269,6 +334,8 @@ class OpenCVTracker:
         return self._box.copy(), 0.0
 
 
+@register_baseline("nanotrack", settings={"model_dir": "nanotrack_dir"},
+                   available=lambda: hasattr(cv2, "TrackerNano_create"))
 class NanoTrackTracker(OpenCVTracker):
     """OpenCV's ``TrackerNano`` (NanoTrack v2) behind the siamtrack protocol.
 
@@ -319,28 +386,37 @@ class NanoTrackTracker(OpenCVTracker):
         return box, float(self._tracker.getTrackingScore()) if found else 0.0
 
 
-#: Baselines by the names the eval CLI accepts (OpenCV ones whether or not this build has them;
-#: :func:`available_baselines` filters).
-BASELINES: dict[str, Callable[..., object]] = {
-    "ncc": TemplateMatchingTracker,
-    "static": StaticTracker,
-    "kernel_hog": KernelHOGTracker,
-    "feature_fusion": FeatureFusionDetector,
-    **{name: functools.partial(OpenCVTracker, name) for name in OPENCV_TRACKERS},
-    "nanotrack": NanoTrackTracker,
-}
+# The classical trackers live in the torch-free runtime (siamtrack.runtime.classical), which knows nothing of
+# evaluation: they are registered here, as the OpenCV ones whose names depend on the build.
+register_baseline("kernel_hog", KernelHOGTracker)
+register_baseline("feature_fusion", FeatureFusionDetector)
+for _name in OPENCV_TRACKERS:
+    register_baseline(_name, functools.partial(OpenCVTracker, _name),
+                      available=functools.partial(_opencv_available, _name))
 
 
-#: Baselines implemented here or in :mod:`siamtrack.runtime.classical` (always available).
-_OWN_BASELINES = ("ncc", "static", "kernel_hog", "feature_fusion")
+def baseline_settings(name: str) -> Mapping[str, str]:
+    """Factory keyword → ``siamtrack-eval`` setting for baseline ``name`` (see :class:`Baseline`).
+
+    Raises:
+        ValueError: for an unknown name (as :func:`make_baseline`).
+    """
+    _check_known(name)
+    return _REGISTERED[name].settings
 
 
 def available_baselines() -> list[str]:
-    """Baseline names usable with this OpenCV build: ours (``ncc``, ``static``, ``kernel_hog``, ...), the
-    available model-free OpenCV ones, and ``nanotrack`` where OpenCV has TrackerNano (it also needs its model
-    folder)."""
-    nano = ["nanotrack"] if hasattr(cv2, "TrackerNano_create") else []
-    return [*_OWN_BASELINES, *available_opencv_trackers(), *nano]
+    """Baseline names usable with this install: ours (``ncc``, ``static``, ``kernel_hog``, ...), the available
+    model-free OpenCV ones, ``nanotrack`` where OpenCV has TrackerNano (it also needs its model folder), and
+    those of loaded plugins, in registration order."""
+    return [name for name, entry in _REGISTERED.items() if entry.available()]
+
+
+def _check_known(name: str) -> None:
+    if name not in _REGISTERED:
+        raise ValueError(f"unknown baseline {name!r}; choose from {sorted(_REGISTERED)} "
+                         f"(available in this install: {available_baselines()}; a new one: @register_baseline, "
+                         "in a module of plugins=[...])")
 
 
 def make_baseline(name: str, **kwargs) -> object:
@@ -349,9 +425,5 @@ def make_baseline(name: str, **kwargs) -> object:
     Raises:
         ValueError: for an unknown name or an OpenCV tracker missing from this build.
     """
-    try:
-        factory = BASELINES[name]
-    except KeyError:
-        raise ValueError(f"unknown baseline {name!r}; choose from {sorted(BASELINES)} "
-                         f"(available in this OpenCV build: {available_baselines()})") from None
-    return factory(**kwargs)
+    _check_known(name)
+    return _REGISTERED[name].factory(**kwargs)
