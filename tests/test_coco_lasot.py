@@ -357,6 +357,44 @@ def test_mix_config_takes_lasot_and_coco(tmp_path, caplog):
         instantiate(cfg.data.train)
 
 
+def test_any_registered_reader_joins_the_mix_by_name_without_editing_mix_yaml(tmp_path, caplog):
+    from hydra.utils import instantiate
+
+    from siamtrack.data.registry import READERS, register_reader
+
+    @register_reader("dogs_only", root_help="a LaSOT folder", splits=("train", "test"))
+    def load_dogs(root, split="train", report=None) -> list[Sequence]:
+        """LaSOT's dog tracks."""
+        return [s for s in load_lasot(root, split, report) if s.name.startswith("dog")]
+
+    try:
+        write_lasot(tmp_path / "lasot")
+        cfg = compose_train("data=mix", "data.search_size=239", f"+data.sources.dogs_only.root={tmp_path / 'lasot'}",
+                            "+data.sources.dogs_only.weight=3", "+data.sources.dogs_only.min_size=4")
+        mix = instantiate(cfg.data.train)
+        assert mix.names == ["synthetic", "dogs_only"]
+        np.testing.assert_allclose(mix.weights, [0.25, 0.75])
+        dogs = mix.datasets[1]
+        assert isinstance(dogs, TrackingPairs) and [t.name for t in dogs.tracks] == ["dog-1"]
+        # the mix's own settings (data.seed, crop sizes, frame range) unless the source sets its own
+        assert dogs.config.search_size == 239 and dogs.config.min_size == 4 and dogs.seed == cfg.data.seed
+        k = next(i for i in range(50) if mix.source_of(i)[0] == 1)
+        assert mix[k]["search"].shape == (3, 239, 239)
+        # no root: left out with a line, as the built-in sources are
+        assert instantiate(compose_train("data=mix", "+data.sources.dogs_only.weight=2").data.train).names == [
+            "synthetic"]
+        assert "source 'dogs_only' has no root set, left out" in caplog.text
+        # (instantiate wraps what the mix raises; siamtrack-train reports its message)
+        with pytest.raises(Exception, match=r"data\.sources\.lasot: 'lasot' is a source of this mix already"):
+            instantiate(compose_train("data=mix", "+data.sources.lasot.root=/x").data.train)
+        with pytest.raises(Exception, match=r"unknown dataset 'nope'; registered: .*dogs_only"):
+            instantiate(compose_train("data=mix", "+data.sources.nope.root=/x").data.train)
+        with pytest.raises(Exception, match=r"'realvideo' is for evaluation only"):
+            instantiate(compose_train("data=mix", "+data.sources.realvideo.root=/x").data.train)
+    finally:
+        READERS._readers.pop("dogs_only", None)  # noqa: SLF001 (the registry is process-wide)
+
+
 def test_trainer_trains_on_a_lasot_folder(tmp_path):
     from siamtrack.engine.build import build_trainer
 

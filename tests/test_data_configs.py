@@ -5,6 +5,9 @@ of every case below, composed at commit 47828eb, when each of got10k, otb,
 vot, vid, lasot and mix spelled every key out. Hydra's defaults list (the
 files under ``configs/data/_base/``) must give the same nodes: the same keys,
 values and interpolation results (key order is not compared: nothing reads it).
+One change since, on purpose: mix gained ``sources: {}`` and its train node
+``readers``/``reader_pairs`` (issue 37: any registered reader joins a mix by name,
+so a new reader never edits mix.yaml, nor this file, again).
 """
 
 from __future__ import annotations

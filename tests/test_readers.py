@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -122,7 +123,8 @@ def test_unreadable_frame_names_the_path(tmp_path):
 def test_missing_root_or_layout_is_explained(tmp_path):
     with pytest.raises(FileNotFoundError, match="no <seq>/groundtruth.txt"):
         load_got10k(tmp_path)
-    with pytest.raises(ValueError, match="unknown dataset 'nonsense'; registered: coco, got10k, lasot, otb"):
+    registered = ", ".join(sorted(READERS))
+    with pytest.raises(ValueError, match=re.escape(f"unknown dataset 'nonsense'; registered: {registered} (a new")):
         READERS["nonsense"](tmp_path)
     with pytest.raises(ValueError, match="needs a root"):
         READERS["got10k"](None)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 
@@ -12,11 +14,16 @@ from siamtrack.data.sequence import Sequence
 from tiny_datasets import write_got10k
 
 
+#: siamtrack's own readers and their kinds (a reader added inside siamtrack or by a plugin adds to the registry).
+BUILT_IN_KINDS = {"coco": "images", "got10k": "sequences", "lasot": "sequences", "otb": "sequences",
+                  "photos": "sequences", "realvideo": "sequences", "synthetic": "sequences", "vid": "sequences",
+                  "vot": "sequences"}
+
+
 def test_the_built_in_readers_and_their_kinds():
     kinds = {name: reader.kind for name, reader in READERS.items()}
-    assert kinds == {"coco": "images", "got10k": "sequences", "lasot": "sequences", "otb": "sequences",
-                     "photos": "sequences", "realvideo": "sequences", "synthetic": "sequences", "vid": "sequences",
-                     "vot": "sequences"}
+    assert {name: kinds.get(name) for name in BUILT_IN_KINDS} == BUILT_IN_KINDS
+    assert set(kinds.values()) <= {"sequences", "images"}
     assert READERS["got10k"].eval_split == "val" and READERS["lasot"].eval_split == "test"
     assert READERS["got10k"].protocols == ("got10k",) and READERS["got10k"].options == ("min_cover",)
     assert READERS["synthetic"].root == "none" and READERS["photos"].root == "optional"
@@ -70,6 +77,7 @@ def test_readers_refuse_the_other_kind_and_unknown_names(tmp_path):
         TrackingPairs("coco", str(tmp_path))
     with pytest.raises(ValueError, match="'got10k' holds sequences, not still images: it trains through TrackingPairs"):
         StillPairs(str(tmp_path), "x.json", source="got10k")
-    with pytest.raises(UnknownDatasetError, match="unknown dataset 'trackingnet'; registered: coco, got10k") as err:
+    with pytest.raises(UnknownDatasetError, match=re.escape(f"unknown dataset 'trackingnet'; registered: "
+                                                            f"{', '.join(sorted(READERS))} (")) as err:
         reader_of("trackingnet", "sequences")
     assert isinstance(err.value, KeyError) and "trackingnet" not in READERS

@@ -2,6 +2,8 @@
 # is left out with a logged line, so one file serves any subset of datasets:
 #   siamtrack-train data=mix data.got10k_root=/data/GOT-10k data.vid_root=/data/ILSVRC2015
 #   siamtrack-train data=mix data.got10k_root=/data/GOT-10k data.train.sources.synthetic.weight=0.5
+# Any other registered reader (siamtrack's or a plugin's) joins by name, with no edit here (data.sources):
+#   siamtrack-train data=mix +data.sources.trackingnet.root=/data/TrackingNet +data.sources.trackingnet.weight=2
 # Sources keep the pair defaults of their class (siamtrack.data.pairs.RealPairConfig: those of data=got10k);
 # the order of the sources below is the order items draw them in. Validation: _base/val_synthetic.yaml.
 defaults:
@@ -21,11 +23,19 @@ images_root: null     # photos: a folder of unlabelled photos, or skimage:train 
 lasot_root: null      # LaSOT: <root>/<class>/<seq>/ (split=train via training_set.txt when present)
 coco_root: null       # COCO image folder (file_name in the JSON is relative to it) ...
 coco_annotations: null  # ... and its instances JSON; both needed
+sources: {}           # more sources by reader name: <name>: {root, weight (1), split, annotations, pair options}
 train:
   _target_: siamtrack.data.pairs.MixedPairs
   _recursive_: false  # MixedPairs instantiates only the sources it keeps
   seed: ${data.seed}
   length: 200000
+  readers: ${data.sources}   # drawn after the sources below, each with reader_pairs unless it sets its own
+  reader_pairs:
+    seed: ${data.seed}
+    exemplar_size: ${data.exemplar_size}
+    search_size: ${data.search_size}
+    context: ${data.context}
+    frame_range: ${data.frame_range}
   sources:
     synthetic:
       weight: 1.0

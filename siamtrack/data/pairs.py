@@ -412,17 +412,25 @@ class MixedPairs(Dataset):
             into that source from the same stream.
         length: Items per epoch.
         verbose: Log which sources are used and left out.
+        readers: Reader name → ``{weight (1), root, split, annotations, <pair option>: ...}``: more
+            sources, after ``sources``, each any registered reader (``data=mix
+            +data.sources.<name>.root=DIR``): :class:`TrackingPairs` for a sequence reader,
+            :class:`StillPairs` for an image reader (:func:`reader_source`).
+        reader_pairs: What every reader source starts from (``configs/data/mix.yaml``: the seed, crop
+            sizes, context and frame range of ``data``); its own keys win.
         **shared: Pair options (synthetic or real) merged into every source node
             not yet instantiated, e.g. an experiment's ``frame_size`` or ``search_size``.
 
     Raises:
-        ValueError: if no source remains, or a weight is negative.
+        ValueError: if no source remains, a weight is negative, or a reader is unknown (listing the
+            registered ones) or already one of ``sources``.
         TypeError: on an unknown key or shared option, naming it.
     """
 
     keyword_options = REAL_OPTIONS
 
     def __init__(self, sources: Mapping[str, Any], seed: int = 0, length: int = 100_000, verbose: bool = True,
+                 readers: Mapping[str, Any] | None = None, reader_pairs: Mapping[str, Any] | None = None,
                  **shared: Any):
         from hydra.utils import instantiate
         from omegaconf import DictConfig, OmegaConf
@@ -431,8 +439,13 @@ class MixedPairs(Dataset):
         if unknown:
             raise TypeError(f"unknown mix option(s) {sorted(unknown)}; valid: sources, seed, length, verbose and "
                             f"the pair options {sorted(self.keyword_options)}")
-        if isinstance(sources, DictConfig):
-            sources = OmegaConf.to_container(sources, resolve=True)
+        plain = lambda node: OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node  # noqa: E731
+        sources = dict(plain(sources))
+        for name, spec in (plain(readers) or {}).items():
+            if name in sources:
+                raise ValueError(f"mix: data.sources.{name}: {name!r} is a source of this mix already "
+                                 f"(data.train.sources.{name}); set its root there")
+            sources[name] = reader_source(name, plain(spec) or {}, plain(reader_pairs) or {})
 
         self.names: list[str] = []
         self.datasets: list[Dataset] = []
@@ -490,5 +503,30 @@ class MixedPairs(Dataset):
         return item
 
 
+def reader_source(name: str, spec: Mapping[str, Any], defaults: Mapping[str, Any]) -> dict[str, Any]:
+    """A mix source ``{weight, dataset}`` reading dataset ``name`` (any registered reader) as ``spec`` says.
+
+    Args:
+        name: A name in :data:`~siamtrack.data.registry.READERS`.
+        spec: ``{weight (default 1), root, split, annotations, <pair option>: ...}`` (``data.sources.<name>``).
+        defaults: Pair settings the dataset node starts from (``reader_pairs``).
+
+    Returns:
+        The source, its dataset a :class:`TrackingPairs` (sequence reader) or :class:`StillPairs`
+        (image reader) node, built by :class:`MixedPairs` like the sources of ``configs/data/mix.yaml``.
+
+    Raises:
+        ValueError: for an unknown reader (listing the registered ones) or an evaluation-only one.
+    """
+    reader = reader_of(name, READERS[name].kind, training=True)
+    options = dict(spec)
+    weight = options.pop("weight", 1.0)
+    target, key = ("TrackingPairs", "layout") if reader.kind == "sequences" else ("StillPairs", "source")
+    dataset = {"_target_": f"{__name__}.{target}", key: name, "root": None, **defaults, **options}
+    if reader.root == "none":
+        dataset.pop("root")  # generated data: nothing to leave it out for
+    return {"weight": weight, "dataset": dataset}
+
+
 __all__ = ["RealPairConfig", "STILL_DEFAULTS", "TrackingPairs", "StillPairs", "MixedPairs", "augmented_pair",
-           "filter_boxes"]
+           "filter_boxes", "reader_source"]

@@ -25,8 +25,10 @@ lists it)::
         ...  # one Sequence per track; fill report (a LoadReport) with what was read and skipped
 
 plus, to train on it, a ``configs/data/trackingnet.yaml`` whose defaults are
-``_base/tracking`` with ``train.layout: trackingnet`` (see ``configs/data/otb.yaml``).
-A reader registered from a module elsewhere works as well once that module is imported.
+``_base/tracking`` with ``train.layout: trackingnet`` (see ``configs/data/otb.yaml``),
+or, in a mixture, ``data=mix +data.sources.trackingnet.root=DIR`` with no file at all.
+A reader registered from a module elsewhere works as well once that module is
+imported: every app's ``plugins=[mypkg]`` (:mod:`siamtrack.plugins`) does that.
 """
 
 from __future__ import annotations
@@ -146,8 +148,8 @@ class _Registry(Mapping):
         readers = self._all()
         if name not in readers:
             raise UnknownDatasetError(f"unknown dataset {name!r}; registered: {', '.join(sorted(readers))} (a new "
-                                      f"one is a module in siamtrack/data/readers/ with @register_reader, see "
-                                      f"siamtrack.data.registry)")
+                                      f"one is a module with @register_reader in siamtrack/data/readers/ or in a "
+                                      f"plugin named by plugins=[...], see siamtrack.data.registry)")
         return readers[name]
 
     def __iter__(self) -> Iterator[str]:
