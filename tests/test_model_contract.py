@@ -1,11 +1,25 @@
 """The model-family contract, for every ``configs/model/*.yaml`` (timm's tests/test_models.py pattern).
 
-Each family, built from its YAML under ``experiment=tiny``, must: train with
-its task; give every parameter a finite, somewhere non-zero gradient in one
-step; export to a bundle that matches PyTorch (parity); track a clip with the
-onnxruntime runtime as its torch model does; and resume exactly. A new
-family's YAML is picked up here with no edit. Family-specific numerics live
-in the family's own test file.
+A new family's YAML is picked up here with no edit. What a family must meet, and nothing else:
+
+1. **It composes and builds.** ``configs/model/<file>.yaml`` composes with ``configs/train.yaml`` and
+   ``experiment=tiny`` (batch 2, small synthetic frames, 4 steps). It sets ``family`` (any name: the file's
+   name need not be it), a ``net`` tree of registered network parts (a ``Backbone`` subclass is one, any
+   other part takes ``@register_part``) and a ``task`` (a :class:`~siamtrack.engine.tasks.Task` with a
+   ``head_type`` the export knows: ``score_map`` or ``rpn``).
+2. **It trains.** Four steps run, and every parameter belongs to an optimiser and gets a finite gradient
+   that is non-zero somewhere from one step (a parameter the family's recipe freezes gets none).
+3. **It exports.** The network has ``template_branch(z)``, ``search_branch(x, *kernels)``,
+   ``response_size(Z, S)`` and ``total_stride``; its bundle matches PyTorch on every search output within
+   1e-4 (relative to the largest magnitude).
+4. **It tracks.** The onnxruntime tracker of the bundle follows a clip as the torch model does (half a pixel).
+5. **It resumes.** A run resumed from its step-2 checkpoint ends at step 4 with the same weights and
+   optimiser state as the uninterrupted run, every network having changed after step 2.
+
+Only to make the run cheaper, and asked of no family: a backbone that takes ``width`` runs at
+``experiment=tiny``'s 0.125 (one that does not runs as its YAML says), one with a ``pretrained`` source
+starts from random weights, and :data:`CHEAPER` shrinks ALTO's discriminator. Family-specific numerics live
+in the family's own test file; docs/extending.md repeats this list.
 """
 
 import shutil
@@ -16,9 +30,11 @@ import pytest
 import torch
 
 from conftest import ROOT, compose_train
+from siamtrack.configs import compose_config
 from siamtrack.data.sequences import render_sequence
 from siamtrack.engine.build import build_trainer
 from siamtrack.engine.checkpoint import load_checkpoint
+from siamtrack.engine.schema import accepted_keys
 from siamtrack.export.bundle_from_checkpoint import export_checkpoint
 from siamtrack.export.model_io import load_model
 from siamtrack.export.torch_backend import torch_tracker
@@ -40,11 +56,22 @@ def one_thread():
     torch.set_num_threads(before)
 
 
-def random_init(family: str) -> tuple[str, ...]:
-    """``pretrained=null`` for a family whose backbone starts from pretrained weights: ``experiment=tiny``'s
-    width 0.125 has none (loading them is tested in test_pretrained.py)."""
-    backbone = compose_train(f"model={family}").model.net.get("backbone", {})
-    return ("model.net.backbone.pretrained=null",) if backbone.get("pretrained") else ()
+def cheaper_backbone(family: str) -> tuple[str, ...]:
+    """Overrides that only make the family's backbone cheaper to run, none of them required of it.
+
+    ``experiment=tiny`` narrows every backbone to width 0.125: kept where the backbone takes a ``width``, taken
+    back where it does not (or the net has no ``backbone``). ``pretrained=null`` where the backbone starts from
+    pretrained weights: the narrow width has none (loading them is tested in test_pretrained.py).
+    """
+    from siamtrack.models.registry import NETWORK_PARTS
+
+    backbone = compose_config("train", [f"model={family}"]).model.net.get("backbone")  # the YAML's own, no tiny
+    if backbone is None:
+        return ("~model.net.backbone",)
+    part = NETWORK_PARTS.get(backbone.get("_target_"))
+    keys = accepted_keys(part) if part is not None else None
+    overrides = () if keys is None or "width" in keys else ("~model.net.backbone.width",)
+    return overrides + (("model.net.backbone.pretrained=null",) if backbone.get("pretrained") else ())
 
 
 @pytest.fixture(scope="module", params=FAMILIES)
@@ -52,7 +79,7 @@ def trained(request, tmp_path_factory):
     """The family trained 4 steps (checkpoints at steps 2 and 4)."""
     family = request.param
     root = tmp_path_factory.mktemp(family)
-    overrides = (f"model={family}", *random_init(family), *CHEAPER.get(family, ()), *STEPS)
+    overrides = (f"model={family}", *cheaper_backbone(family), *CHEAPER.get(family, ()), *STEPS)
     trainer = build_trainer(compose_train(*overrides), root / "full")
     result = trainer.fit()
     return SimpleNamespace(family=family, root=root, overrides=overrides, trainer=trainer, result=result)
@@ -68,7 +95,7 @@ def test_builds_from_its_config_and_trains(trained):
     result, trainer = trained.result, trained.trainer
     assert result["step"] == 4 and result["final"] and all(np.isfinite(v) for v in result["final"].values())
     stored = load_checkpoint(result["checkpoint"])
-    assert stored["family"] == trainer.task.family == trained.family
+    assert stored["family"] == trainer.task.family == compose_train(*trained.overrides).model.family
     assert set(stored["modules"]) == set(trainer.modules) and set(stored["optimizers"]) == set(trainer.optimizers)
 
 
