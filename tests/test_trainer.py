@@ -230,3 +230,66 @@ def test_cli_logs_to_the_console_and_to_the_job_log(tmp_path, subprocess_env):
         assert any(line.startswith(message) for line in proc.stdout.splitlines()), message
         assert re.search(r"^\[\d{4}-\d\d-\d\d [\d:,]+\]\[[\w.]+\]\[INFO\] - " + re.escape(message), job_log, re.M), \
             message
+
+
+class CountSteps(Hook):
+    """A hook from config with state of its own: the steps it saw."""
+
+    def __init__(self):
+        self.count = 0
+
+    def after_step(self):
+        self.count += 1
+
+    def state_dict(self):
+        return {"count": self.count}
+
+    def load_state_dict(self, state):
+        self.count = state["count"]
+
+
+class OldStyle(Hook):
+    """A hook of the interface before issue 37, whose save_state could rewrite the whole checkpoint."""
+
+    def save_state(self, payload):
+        payload.clear()
+
+
+HOOKS = "trainer.hooks=[{_target_:test_trainer.CountSteps},{_target_:test_trainer.CountSteps}]"
+
+
+def test_hook_state_is_kept_under_each_hook_s_unique_name_and_resumes(tmp_path):
+    settings = ("trainer.max_steps=4", "trainer.ckpt_every=2", "data.val=null", "trainer.ema=0.9", HOOKS)
+    trainer = build_trainer(compose_train("model=siamrpn", *settings), tmp_path / "a")
+    names = [h.name for h in trainer.hooks]
+    assert len(set(names)) == len(names) and {"CountSteps", "CountSteps#2", "EMA", "freeze_backbone"} <= set(names)
+    trainer.fit()
+    stored = load_checkpoint(tmp_path / "a/checkpoints/step_00000002.pt")
+    assert stored["hooks"] == {"CountSteps": {"count": 2}, "CountSteps#2": {"count": 2}}  # hooks without state: none
+    assert "model_ema" in stored["modules"]  # EMA's average stays where export finds it
+    (tmp_path / "b/checkpoints").mkdir(parents=True)
+    shutil.copy(tmp_path / "a/checkpoints/step_00000002.pt", tmp_path / "b/checkpoints")
+    resumed = build_trainer(compose_train("model=siamrpn", *settings, "trainer.resume=auto"), tmp_path / "b")
+    resumed.fit()
+    assert [h.count for h in resumed.hooks if isinstance(h, CountSteps)] == [4, 4]
+
+
+def test_a_checkpoint_from_before_hooks_had_names_resumes(tmp_path, caplog):
+    settings = ("trainer.max_steps=2", "trainer.ckpt_every=1", "data.val=null", "trainer.ema=0.9", HOOKS)
+    build_trainer(compose_train(*settings), tmp_path / "a").fit()
+    old = load_checkpoint(tmp_path / "a/checkpoints/step_00000001.pt")
+    del old["hooks"]  # as written before: no hooks entry, EMA's average in modules
+    (tmp_path / "b/checkpoints").mkdir(parents=True)
+    torch.save(old, tmp_path / "b/checkpoints/step_00000001.pt")
+    resumed = build_trainer(compose_train(*settings, "trainer.resume=auto"), tmp_path / "b")
+    resumed.fit()
+    (ema,) = [h for h in resumed.hooks if h.name == "EMA"]
+    assert resumed.step == 2 and ema.averaged is not None
+    assert "has no state of hook CountSteps (written before it was added" in caplog.text
+    assert [h.count for h in resumed.hooks if isinstance(h, CountSteps)] == [1, 1]  # afresh, from the resumed step
+
+
+def test_a_hook_of_the_old_interface_is_refused_naming_the_new_methods(tmp_path):
+    with pytest.raises(ConfigError, match=r"hook OldStyle \(test_trainer\.OldStyle\) defines save_state, which the "
+                                          r"trainer no longer calls: implement state_dict\(\) -> its plain data"):
+        build_trainer(compose_train("data.val=null", "trainer.hooks=[{_target_:test_trainer.OldStyle}]"), tmp_path)
