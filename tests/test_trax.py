@@ -204,3 +204,13 @@ def test_regions_and_images_are_converted_or_refused_by_name(tmp_path: Path):
         decode_image(trax.FileImage.create(str(tmp_path / "missing.jpg")))
     with pytest.raises(TraxInputError, match="cannot decode the 5-byte image buffer"):
         decode_image(trax.BufferImage.create(b"junk!"))
+
+
+def test_the_backend_is_chosen_by_name_and_a_torch_one_is_refused_in_one_line_without_torch(bundle: Path,
+                                                                                           launcher: Path):
+    server = start_server(launcher, f"bundle={bundle}", "backend=torch")
+    stdout, stderr = server.communicate(timeout=60)
+    assert server.returncode == 1 and stdout == b""  # before any handshake
+    text = stderr.decode()
+    assert "siamtrack-trax: error: backend 'torch' cannot be loaded: torch is blocked in this test" in text, text
+    assert "pip install 'siamtrack[train]'" in text and "Traceback" not in text

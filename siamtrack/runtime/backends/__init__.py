@@ -112,7 +112,7 @@ def get_backend(name: str) -> BackendFactory:
     """The factory of backend ``name`` (imported now if it was given as ``"module:attribute"``).
 
     Raises:
-        ValueError: for an unknown name, listing the known ones.
+        ValueError: for an unknown name, listing the known ones, or one whose module cannot be imported.
     """
     entry = BACKENDS.get(name)
     if entry is None and name in _package_modules():
@@ -122,7 +122,11 @@ def get_backend(name: str) -> BackendFactory:
                          f"siamtrack/runtime/backends/<name>.py defining BACKEND, or register_backend(name, factory))")
     if isinstance(entry, str):
         module, _, attribute = entry.partition(":")
-        entry = getattr(importlib.import_module(module), attribute)
+        try:
+            entry = getattr(importlib.import_module(module), attribute)
+        except ImportError as exc:  # e.g. the torch backend in the torch-free install
+            raise ValueError(f"backend {name!r} cannot be loaded: {exc}; install what it needs (the torch "
+                             "backend: pip install 'siamtrack[train]')") from exc
         BACKENDS[name] = entry
     return entry
 
