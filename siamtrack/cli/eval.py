@@ -213,7 +213,10 @@ def _eval(cfg: DictConfig) -> None:
     det = cfg.detection
     detection = DetectionSettings(iou_threshold=float(det.iou_threshold),
                                   score_threshold=None if det.score_threshold is None else float(det.score_threshold))
-    reader, sequences, record = load_benchmark(cfg)
+    try:
+        reader, sequences, record = load_benchmark(cfg)
+    except ValueError as exc:  # an unknown benchmark (listing the registered ones), a missing root, ...
+        sys.exit(f"error: {exc}")
     # The GOT-10k protocol re-scores the one-pass boxes: on by itself for benchmark=got10k, else on request.
     got10k = "got10k" in (*reader.protocols, *[str(p) for p in _as_list(cfg.protocols)])
     results = evaluate_trackers(trackers, sequences, progress=bool(cfg.progress), vot=vot, detection=detection,

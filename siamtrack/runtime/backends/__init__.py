@@ -119,7 +119,8 @@ def get_backend(name: str) -> BackendFactory:
         entry = f"{__name__}.{name}:BACKEND"
     if entry is None:
         raise ValueError(f"unknown backend {name!r}; known backends: {backend_names()} (a new one is a module "
-                         f"siamtrack/runtime/backends/<name>.py defining BACKEND, or register_backend(name, factory))")
+                         "siamtrack/runtime/backends/<name>.py defining BACKEND, or @register_backend(name) in a "
+                         "module the app's plugins=[...] names)")
     if isinstance(entry, str):
         module, _, attribute = entry.partition(":")
         try:
