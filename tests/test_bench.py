@@ -85,3 +85,24 @@ def test_bench_data_prints_generator_and_training_rates(subprocess_env):
     workers = 1  # experiment=tiny sets trainer.num_workers=0, counted as one in-process worker
     assert gen > 0 and train > 0
     assert ratio == pytest.approx(workers * gen / train, rel=0.02)
+
+
+def test_bench_runtime_times_the_bundles_on_the_backend_it_names(tmp_path, monkeypatch):
+    from omegaconf import OmegaConf
+
+    from siamtrack.bench.runtime import bench_runtime
+    from siamtrack.runtime.backends import BACKENDS
+    from test_backends import Strict
+    from test_runtime_bundle import make_toy_bundle
+
+    monkeypatch.setitem(BACKENDS, "strict", Strict)  # takes device=, not threads=
+    bundle = make_toy_bundle(tmp_path / "b")
+    opts = {"bundle": str(bundle), "checkpoint": None, "threads": [1], "frames": 2, "rounds": 1, "clip_seed": 7,
+            "frame_size": [96, 96], "torch": False, "profile": False, "out": None, "backend": "strict",
+            "backend_options": {"device": "dsp"}}
+    record = bench_runtime(OmegaConf.create({"cli": opts}))
+    assert record["backend"] == "strict" and [r["tracker"] for r in record["rows"]] == ["b (fp32 strict)"]
+    with pytest.raises(SystemExit, match=r"error: unknown backend 'nope'; known backends: \["):
+        bench_runtime(OmegaConf.create({"cli": {**opts, "backend": "nope"}}))
+    with pytest.raises(SystemExit, match=r"error: backend 'strict' takes no option\(s\) \['colour'\]"):
+        bench_runtime(OmegaConf.create({"cli": {**opts, "backend_options": {"colour": "red"}}}))

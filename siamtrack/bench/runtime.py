@@ -15,6 +15,7 @@ fraction of the compute limit reached.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
@@ -30,6 +31,7 @@ from siamtrack.engine.checkpoint import CheckpointError
 from siamtrack.models.registry import UnsafeConfigError
 from siamtrack.plugins import PluginError
 from siamtrack.runtime import BundleError, BundleMeta, load_bundle_meta, load_tracker
+from siamtrack.runtime.backends import backend_options
 from siamtrack.runtime.loop import run_tracker
 from siamtrack.runtime.settings import backend_settings, bundle_tracker_factory
 from siamtrack.runtime.siamfc import ScoreMapParams
@@ -95,9 +97,15 @@ def _source_model(recorded: Mapping[str, Any] | None,
 
 
 def _bundle_trackers(opts, threads: int) -> Callable[[str], Any]:
-    """``bundle -> a fresh tracker`` on the backend of ``opts`` (a new backend per tracker, as each round times)."""
+    """``bundle -> a fresh tracker`` on the backend of ``opts`` (a new backend per tracker, as each round times).
+
+    The thread count of the sweep goes to a backend that takes ``threads`` (onnxruntime); torch's own
+    count is set for every backend.
+    """
     backend, options = opts.get("backend") or "onnxruntime", opts.get("backend_options")
-    return lambda bundle: bundle_tracker_factory(bundle, backend, options, threads=threads)()
+    takes = backend_options(backend)
+    sweep = threads if takes is None or "threads" in takes else None
+    return lambda bundle: bundle_tracker_factory(bundle, backend, options, threads=sweep)()
 
 
 def _profile(bundle: str, seq, threads: int, make: Callable[[str], Any], lines: int = 28) -> str | None:
@@ -128,7 +136,7 @@ def bench_runtime(cfg) -> dict[str, Any]:
     try:
         metas = {b: load_bundle_meta(b) for b in bundles}
         backend, _ = backend_settings(opts.get("backend") or "onnxruntime", opts.get("backend_options"))
-    except (BundleError, ValueError) as exc:  # a missing, malformed or modified bundle, an unknown backend
+    except (BundleError, ValueError) as exc:  # a bad bundle; an unknown backend or option of it
         raise SystemExit(f"error: {exc}") from exc
     engine = "ort" if backend == "onnxruntime" else backend
     first = metas[bundles[0]]
@@ -144,9 +152,10 @@ def bench_runtime(cfg) -> dict[str, Any]:
     rows = []
     for threads in [int(t) for t in opts.threads]:
         torch.set_num_threads(threads)
-        make = _bundle_trackers(opts, threads)
+        bundle_tracker = _bundle_trackers(opts, threads)
         makers: dict[str, Callable[[], Any]] = {
-            f"{Path(b).name} ({metas[b].precision_label} {engine})": (lambda b=b: make(b)) for b in bundles}
+            f"{Path(b).name} ({metas[b].precision_label} {engine})": functools.partial(bundle_tracker, b)
+            for b in bundles}
         precision_of = {f"{Path(b).name} ({metas[b].precision_label} {engine})": metas[b].precision_label
                         for b in bundles}
         if model is not None:

@@ -17,7 +17,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Callable
 
-from siamtrack.runtime.backends import backend_names, get_backend
+from siamtrack.runtime.backends import backend_names, check_backend_options
 from siamtrack.runtime.bundle import BundleMeta
 from siamtrack.runtime.registry import Tracker, tracker_factory
 
@@ -55,8 +55,8 @@ def backend_settings(backend: Any = DEFAULT_BACKEND, options: Mapping[str, Any] 
         where: The setting, for messages.
 
     Raises:
-        ValueError: for a backend without a name or a name no backend has (listing the known ones),
-            checked before any session is built.
+        ValueError: for a backend without a name, a name no backend has (listing the known ones) or an
+            option it does not take (listing those it does), checked before any session is built.
     """
     extra = dict(_plain(options) or {})
     backend = _plain(backend)
@@ -68,11 +68,11 @@ def backend_settings(backend: Any = DEFAULT_BACKEND, options: Mapping[str, Any] 
         name = backend
     if not isinstance(name, str) or not name:
         raise ValueError(f"{where} names no backend ({backend!r}); give backend=<name>, one of {backend_names()}")
-    get_backend(name)  # an unknown name fails here, listing the known ones
     if threads is not None:
         extra["threads"] = threads
     if providers:
         extra["providers"] = list(providers)
+    check_backend_options(name, extra)  # an unknown name or option fails here, before any session is built
     return name, extra
 
 

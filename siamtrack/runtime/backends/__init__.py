@@ -29,14 +29,15 @@ import importlib.util
 import inspect
 import pkgutil
 from pathlib import Path
+from collections.abc import Mapping
 from typing import Any, Callable, Protocol, runtime_checkable
 
 import numpy as np
 
 from siamtrack.runtime.bundle import BundleMeta
 
-__all__ = ["BACKENDS", "Backend", "BackendFactory", "backend_names", "backend_options", "create_backend",
-           "get_backend", "register_backend"]
+__all__ = ["BACKENDS", "Backend", "BackendFactory", "backend_names", "backend_options", "check_backend_options",
+           "create_backend", "get_backend", "register_backend"]
 
 
 @runtime_checkable
@@ -165,9 +166,17 @@ def create_backend(name: str, bundle_dir: str | Path | None, meta: BundleMeta, *
         ValueError: for an unknown backend name (listing the known ones), or an option the backend
             does not take (listing the ones it does).
     """
-    factory = get_backend(name)
+    check_backend_options(name, options)
+    return get_backend(name)(bundle_dir, meta, **options)
+
+
+def check_backend_options(name: str, options: Mapping[str, Any]) -> None:
+    """Refuse an option backend ``name`` does not take (:func:`backend_options`), before anything is built.
+
+    Raises:
+        ValueError: for an unknown backend, or naming the options it does not take and those it does.
+    """
     known = backend_options(name)
     unknown = sorted(set(options) - set(known)) if known is not None else []
     if unknown:
         raise ValueError(f"backend {name!r} takes no option(s) {unknown}; its options: {list(known)}")
-    return factory(bundle_dir, meta, **options)
