@@ -1,4 +1,4 @@
-"""The composition root (moved settings) and the pipeline: train → export → evaluate with reuse (what the comparisons run)."""
+"""The composition root (moved settings), and the pipeline: train → export → evaluate with reuse (the comparisons)."""
 
 import json
 import re

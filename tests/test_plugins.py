@@ -299,7 +299,8 @@ def test_a_loaded_package_is_imported_whole_and_its_targets_are_trusted(tmp_path
 
 def test_a_net_target_outside_the_registry_is_refused_before_training(tmp_path):
     with pytest.raises(ConfigError, match=r"model\.net\.backbone\._target_='elsewhere\.Net' is neither siamtrack's "
-                                          r"nor a plugin's: name its package on the command line, plugins=\[elsewhere\]"):
+                                          r"nor a plugin's: name its package on the command line, "
+                                          r"plugins=\[elsewhere\]"):
         build_trainer(compose_train("model.net.backbone._target_=elsewhere.Net"), tmp_path)
     with pytest.raises(ConfigError, match=r"model\.net\.head\._target_='siamtrack\.models\.heads\.xcorr' is not a "
                                           r"network part: siamtrack-export rebuilds networks from registered parts"):

@@ -439,7 +439,9 @@ class MixedPairs(Dataset):
         if unknown:
             raise TypeError(f"unknown mix option(s) {sorted(unknown)}; valid: sources, seed, length, verbose and "
                             f"the pair options {sorted(self.keyword_options)}")
-        plain = lambda node: OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node  # noqa: E731
+        def plain(node: Any) -> Any:
+            return OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
+
         sources = dict(plain(sources))
         for name, spec in (plain(readers) or {}).items():
             if name in sources:
