@@ -3,9 +3,12 @@
 #   siamtrack-track bundle=exported/<name> input=<...> boxes=[[x,y,w,h],[x,y,w,h]] output=<dir>
 # Runs on the torch-free runtime (numpy + cv2 + onnxruntime).
 defaults:
+  - backend: onnxruntime   # backend=<name>: configs/backend/<name>.yaml (onnxruntime | torch | a plugin's)
   - override hydra/job_logging: siamtrack   # messages on the console as text, in <output>/track.log with time
   - _self_
 
+plugins: []         # your own modules, imported first: their parts, readers, hooks, backends and baselines
+                    # (siamtrack/plugins.py); their YAML via hydra.searchpath=[file://DIR] (docs/extending.md)
 bundle: ???          # folder with bundle.json + template.onnx + search.onnx
 input: ???           # video file (cv2.VideoCapture) or folder of images (natural sort order)
 box: null            # one target: [x, y, w, h] in frame-0 pixels (0-based, continuous); "x,y,w,h" also works

@@ -3,6 +3,8 @@
 # Needs the trax extra (pip install 'siamtrack[trax]'); runs on the torch-free runtime.
 # stdout carries the TraX protocol, so Hydra writes no files and logs to stderr only.
 
+plugins: []         # your own modules, imported first: their parts, readers, hooks, backends and baselines
+                    # (siamtrack/plugins.py); their YAML via hydra.searchpath=[file://DIR] (docs/extending.md)
 bundle: ???          # folder with bundle.json + ONNX files; absolute (the VOT toolkit runs trackers in a temp folder)
 multiobject: false   # announce multi-object support: one tracker per initial object, sharing one session pair
 name: null           # tracker name announced to the client (null: the bundle folder's name)
@@ -12,6 +14,7 @@ max_message_mb: 256  # a larger client message ends the session (status 1): no T
 message_timeout_s: 60  # silence in the middle of a client message that ends the session (status 1)
 
 defaults:
+  - backend: onnxruntime   # backend=<name>: configs/backend/<name>.yaml (onnxruntime | torch | a plugin's)
   - override hydra/job_logging: none
   - override hydra/hydra_logging: none
   - _self_

@@ -49,13 +49,13 @@ from siamtrack.cli._hydra import run_hydra
 from siamtrack.data.readers import LoadReport, apply_attributes, load_attributes
 from siamtrack.data.registry import Reader, reader_of
 from siamtrack.data.sequence import Sequence
-from siamtrack.eval.baselines import (BASELINES, NanoTrackTracker, TemplateMatchingTracker, available_opencv_trackers,
-                                     make_baseline)
+from siamtrack.eval.baselines import available_opencv_trackers, baseline_settings, make_baseline
 from siamtrack.eval.detection import DetectionSettings
 from siamtrack.eval.report import print_table, save_csv, save_json, save_plots
 from siamtrack.eval.runner import Tracker, check_workers, evaluate_trackers
 from siamtrack.eval.vot import VotSettings
 from siamtrack.runtime.bundle import BundleError
+from siamtrack.runtime.settings import app_backend
 
 log = logging.getLogger(__name__)
 
@@ -128,14 +128,10 @@ def _baseline_names(cfg: DictConfig) -> list[str]:
 
 
 def _baseline_factory(name: str, cfg: DictConfig) -> Callable[[], Tracker]:
-    if BASELINES.get(name) is TemplateMatchingTracker:
-        return functools.partial(make_baseline, name, search_factor=float(cfg.ncc_search_factor))
-    if BASELINES.get(name) is NanoTrackTracker:
-        model_dir = cfg.get("nanotrack_dir")
-        make_baseline(name, model_dir=model_dir)  # fail now on an unset or incomplete folder
-        return functools.partial(make_baseline, name, model_dir=model_dir)
-    make_baseline(name)  # fail now, before any tracking, on an unknown or unavailable name
-    return functools.partial(make_baseline, name)
+    """Fresh trackers of baseline ``name``, its arguments from the settings it registered (``ncc_search_factor``)."""
+    kwargs = {arg: cfg.get(key) for arg, key in baseline_settings(name).items() if cfg.get(key) is not None}
+    make_baseline(name, **kwargs)  # fail now, before any tracking: an unavailable one, an unset nanotrack_dir
+    return functools.partial(make_baseline, name, **kwargs)
 
 
 def _tracker_overrides(cfg: DictConfig) -> dict:
@@ -169,10 +165,9 @@ def build_trackers_with_info(cfg: DictConfig) -> tuple[dict[str, Callable[[], Tr
     if bundles:
         from siamtrack.eval.bundles import BundleTrackerFactory
 
-        providers = list(cfg.providers) if cfg.providers else None
         for i, bundle in enumerate(bundles):
-            factory = BundleTrackerFactory(bundle, overrides, providers=providers, threads=cfg.threads,
-                                           allow_new_keys=bool(cfg.get("tracker_allow_new", False)))
+            factory = BundleTrackerFactory(bundle, overrides, allow_new_keys=bool(cfg.get("tracker_allow_new", False)),
+                                           **app_backend(cfg))
             name = _unique_name(names[i] if names else Path(bundle).name, trackers)
             trackers[name], info[name] = factory, factory.info()
     elif overrides:
@@ -211,14 +206,17 @@ def _task_overrides() -> list[str]:
 def _eval(cfg: DictConfig) -> None:
     try:
         trackers, info = build_trackers_with_info(cfg)  # before loading data: config errors should be cheap
-    except BundleError as exc:  # a missing, malformed or modified bundle: one line naming it
+    except (BundleError, ValueError) as exc:  # a bad bundle, an unknown backend, ...: one line naming it
         sys.exit(f"error: {exc}")
     workers = check_workers(cfg.workers)
     vot = vot_settings(cfg)
     det = cfg.detection
     detection = DetectionSettings(iou_threshold=float(det.iou_threshold),
                                   score_threshold=None if det.score_threshold is None else float(det.score_threshold))
-    reader, sequences, record = load_benchmark(cfg)
+    try:
+        reader, sequences, record = load_benchmark(cfg)
+    except ValueError as exc:  # an unknown benchmark (listing the registered ones), a missing root, ...
+        sys.exit(f"error: {exc}")
     # The GOT-10k protocol re-scores the one-pass boxes: on by itself for benchmark=got10k, else on request.
     got10k = "got10k" in (*reader.protocols, *[str(p) for p in _as_list(cfg.protocols)])
     results = evaluate_trackers(trackers, sequences, progress=bool(cfg.progress), vot=vot, detection=detection,

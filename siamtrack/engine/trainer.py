@@ -9,27 +9,25 @@ validation, images, checkpoints, signals, and any hook from config) is a
 from __future__ import annotations
 
 import contextlib
-import functools
 import json
 import logging
 import os
-import platform
-import subprocess
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-import siamtrack
 from siamtrack.data.synthetic import worker_init
 from siamtrack.engine.checkpoint import (checkpoint_path, find_latest, init_from_checkpoint, load_checkpoint,
                                         save_checkpoint)
 from siamtrack.engine.distributed import DistInfo
-from siamtrack.engine.hooks import NONFINITE_POLICIES, Hook, check_ema_decay, default_hooks
+from siamtrack.engine.hooks import NONFINITE_POLICIES, Hook, check_ema_decay, check_hook_api, default_hooks, name_hooks
+from siamtrack.engine.provenance import package_versions
 from siamtrack.engine.sampler import StepBatchSampler
 from siamtrack.engine.schedules import Multiplier
 from siamtrack.engine.settings import ConfigError, check_choice, check_int, check_number
@@ -44,39 +42,6 @@ PRECISIONS = ("fp32", "bf16", "fp16")
 OptimizerFactory = Callable[[list[dict[str, Any]]], torch.optim.Optimizer]
 #: ``factory(total_steps) -> multiplier``: a schedule of :mod:`siamtrack.engine.schedules` with its settings bound.
 ScheduleFactory = Callable[[int], Multiplier]
-
-
-def package_versions() -> dict[str, str]:
-    """Versions saved with every run, for reproducibility."""
-    import numpy
-    import onnxruntime
-
-    # str(): torch.__version__ is a str subclass that weights_only loading refuses
-    return {"siamtrack": siamtrack.__version__, "siamtrack_commit": source_commit(), "torch": str(torch.__version__),
-            "numpy": numpy.__version__, "onnxruntime": onnxruntime.__version__, "python": platform.python_version()}
-
-
-@functools.lru_cache(maxsize=1)
-def source_commit() -> str:
-    """The git commit of the siamtrack source that runs, ``+dirty`` when it has uncommitted changes.
-
-    ``"unknown"`` outside a git checkout of siamtrack itself (an installed wheel, even in a venv inside some
-    other repository) or without git.
-    """
-    package = Path(siamtrack.__file__).resolve().parent
-    where = str(package)
-    try:
-        top = subprocess.run(["git", "-C", where, "rev-parse", "--show-toplevel"], capture_output=True, text=True,
-                             timeout=10, check=True).stdout.strip()
-        if Path(top).resolve() != package.parent:  # e.g. a wheel in a venv that sits inside another repository
-            return "unknown"
-        sha = subprocess.run(["git", "-C", where, "rev-parse", "HEAD"], capture_output=True, text=True,
-                             timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", where, "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return f"{sha}+dirty" if dirty else sha
 
 
 class _NullWriter:
@@ -271,7 +236,11 @@ class Trainer:
         dist: This process's place in a DDP job (default: single process). Each
             rank takes ``batch_size / world_size`` samples of every global batch;
             only rank 0 logs and writes checkpoints.
-        hooks: Hooks beyond the built-in ones (EMA, staged training, hooks from config).
+        hooks: Hooks beyond the built-in ones (EMA, staged training, hooks from config). Each
+            gets a unique :attr:`Hook.name <siamtrack.engine.hooks.Hook.name>`, the key of its
+            state in checkpoints (:func:`~siamtrack.engine.hooks.name_hooks`).
+        plugins: The plugins the run's network needs (:func:`siamtrack.plugins.plugins_of_modules`),
+            recorded in every checkpoint: loading one refuses unless the command line names them.
 
     Attributes:
         step: Steps done so far.
@@ -287,9 +256,11 @@ class Trainer:
 
     def __init__(self, task: Task, train_set: Dataset, val_set: Dataset | None, cfg: TrainerConfig,
                  optimizer: OptimizerFactory, schedule: ScheduleFactory, run_dir: str | Path,
-                 config: dict[str, Any], seed: int = 0, dist: DistInfo | None = None, hooks: Sequence[Hook] = ()):
+                 config: dict[str, Any], seed: int = 0, dist: DistInfo | None = None, hooks: Sequence[Hook] = (),
+                 plugins: Sequence[str] = ()):
         self.task, self.train_set, self.cfg = task, train_set, cfg
         self.run_dir, self.config, self.seed = Path(run_dir), config, seed
+        self.plugins = list(plugins)
         self.dist = dist or DistInfo()
         self.device = resolve_device(cfg.device)
         if self.device.type == "cuda" and self.dist.distributed:
@@ -329,7 +300,10 @@ class Trainer:
         self.checkpoint_step: int | None = None
         self.completed = False
         self._writer = None
-        self.hooks = sorted([*default_hooks(cfg), *hooks], key=lambda h: h.priority)
+        every = name_hooks([*default_hooks(cfg), *hooks])
+        for hook in every:
+            check_hook_api(hook)
+        self.hooks = sorted(every, key=lambda h: h.priority)
         for hook in self.hooks:  # before the validation pairs are rendered: a bad hook setting fails first
             hook.register(self)
         self.val_batches = self._cache_val(val_set)
@@ -413,12 +387,21 @@ class Trainer:
         if not self.dist.is_main:
             return
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        info = {"seed": self.seed, "command": self.command, "versions": package_versions(), "config": self.config}
+        info = {"seed": self.seed, "command": self.command, "versions": package_versions(), "plugins": self.plugins,
+                "config": self.config}
         (self.run_dir / "run_info.json").write_text(json.dumps(info, indent=2, default=str) + "\n")
 
     # ------------------------------------------------------------ checkpoints
     def state(self) -> dict[str, Any]:
-        """Plain-data training state (what a checkpoint holds), hooks' additions included."""
+        """Plain-data training state (what a checkpoint holds), the hooks' included.
+
+        A hook's own state goes under ``hooks[<its name>]`` (:meth:`Hook.state_dict
+        <siamtrack.engine.hooks.Hook.state_dict>`); the networks a hook keeps (EMA's average) go into
+        ``modules`` beside the task's, where export finds them, and may not take one of their names.
+
+        Raises:
+            ValueError: when a hook's network would take the name of another network.
+        """
         payload = {
             "step": self.step,
             "family": self.task.family,
@@ -432,13 +415,22 @@ class Trainer:
             "train_seconds": self.training_seconds(),
             "command": self.command,
             "versions": package_versions(),
+            "plugins": self.plugins,
             # Where each pretrained backbone's weights came from (source, file, sha256): provenance, copied into
             # bundles; the weights themselves are in "modules".
             "pretrained": {f"{name}.{path}": record for name, m in self.modules.items()
                            for path, record in pretrained_records(m).items()},
         }
+        payload["hooks"] = {}
         for hook in self.hooks:
-            hook.save_state(payload)
+            state = hook.state_dict()
+            if state is not None:
+                payload["hooks"][hook.name] = state
+            for name, weights in hook.checkpoint_modules().items():
+                if name in payload["modules"]:
+                    raise ValueError(f"hook {hook.name} keeps a network named {name!r}, which another network of "
+                                     f"the checkpoint has ({sorted(payload['modules'])}); give it another name")
+                payload["modules"][name] = weights
         return payload
 
     def training_seconds(self) -> float:
@@ -456,7 +448,12 @@ class Trainer:
         return path
 
     def load(self, path: str | Path) -> None:
-        """Restore everything :meth:`state` saved."""
+        """Restore everything :meth:`state` saved.
+
+        A checkpoint written before hooks kept their state under their names (it has no ``hooks``
+        entry) resumes too: its only hook data, EMA's average, was in ``modules`` then as now; a hook
+        with state that the checkpoint lacks starts afresh, with a logged note.
+        """
         data = load_checkpoint(path, map_location=self.device)
         for name, module in self.modules.items():
             module.load_state_dict(data["modules"][name])
@@ -470,8 +467,15 @@ class Trainer:
         self.step = int(data["step"])
         self.skipped_steps = int(data.get("skipped_steps", 0))
         self.train_seconds = float(data.get("train_seconds", 0.0))
+        saved = data.get("hooks") or {}
+        modules = MappingProxyType(data["modules"])
         for hook in self.hooks:
-            hook.load_state(data)
+            hook.load_checkpoint_modules(modules)
+            if hook.name in saved:
+                hook.load_state_dict(saved[hook.name])
+            elif hook.state_dict() is not None:
+                log.info(f"note: checkpoint {path} has no state of hook {hook.name} (written before it was added, "
+                         "or before hooks kept their state by name); it starts afresh")
 
     def maybe_init(self) -> None:
         """Apply ``trainer.init_from``: copy the ``init_prefixes`` weights of another run's checkpoint."""
