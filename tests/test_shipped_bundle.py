@@ -1,5 +1,5 @@
-"""The committed bundles (exported/siamfc_photo, training seed 0, and exported/siamfc_photo_s1, seed 1): intact,
-traceable to their training run and tracker tuning, track from a clone."""
+"""The committed bundle (exported/siamfc_mobilenetv2: SiamFC on ImageNet MobileNetV2 features, the demo recipe
+trained longer): intact, traceable to its training run and pretrained weights, tracks from a clone."""
 
 from __future__ import annotations
 
@@ -17,33 +17,36 @@ from siamtrack.data.sequences import render_sequence
 from siamtrack.geometry import iou_xywh
 from siamtrack.runtime import load_bundle_meta, load_tracker, run_tracker
 
-SHIPPED = ROOT / "exported" / "siamfc_photo"
-#: Both training seeds of the shipped recipe (the README reports their mean).
-BUNDLES = {"seed0": SHIPPED, "seed1": ROOT / "exported" / "siamfc_photo_s1"}
-#: The tracker settings chosen on the validation suites (README: Shipped bundle), baked in by siamtrack-export bundle=.
-TUNED = {"window_influence": 0.3, "scale_step": 1.06, "scale_penalty": 0.99, "template_rate": 0.03}
+SHIPPED = ROOT / "exported" / "siamfc_mobilenetv2"
+BUNDLES = {"seed0": SHIPPED}
 each_bundle = pytest.mark.parametrize("bundle", list(BUNDLES.values()), ids=list(BUNDLES))
-#: The shipped bundles' mean IoU on the clip below is 0.62 (seed 0) and 0.60 (seed 1), the same network untrained 0.06.
+#: The offline ImageNet MobileNetV2 weights the backbone started from (siamtrack.assets, sha256-pinned).
+MOBILENET_V2_SHA256 = "2f518e773d4402dde55f981ae3078a72ba95c3adccae1d55051a4be844d50197"
+#: The shipped bundle's mean IoU on the clip below is MEASURED_IOU; a bundle with random weights gets about 0.06.
 MIN_MEAN_IOU = 0.5
 
 
 @each_bundle
 def test_bundle_is_small_and_its_hashes_match(bundle):
     meta = load_bundle_meta(bundle)  # checks every file's sha256 and the graph geometry
-    assert meta.family == "siamfc" and meta.geometry.search_size == 255 and meta.precision == "fp32"
+    assert meta.family == "siamfc_mobilenetv2" and meta.geometry.search_size == 255 and meta.precision == "fp32"
     assert sum(p.stat().st_size for b in BUNDLES.values() for p in b.iterdir()) <= 25 * 2**20
 
 
-@pytest.mark.parametrize("name, seed", [("seed0", 0), ("seed1", 1)])
+@pytest.mark.parametrize("name, seed", [("seed0", 0)])
 def test_bundle_records_how_it_was_trained_and_tuned(name, seed):
     meta = load_bundle_meta(BUNDLES[name])
     source = meta.source
     assert re.fullmatch(r"[0-9a-f]{40}", source["commit"]), "trained from a clean, committed tree"
     assert source["command"].startswith(f"siamtrack-train experiment=demo run_name={BUNDLES[name].name}")
     assert source["seed"] == seed
-    # the recipe's tracker settings, then the validation-chosen ones baked in: both recorded
-    assert source["retuned"] == {"tracker_before": source["config"]["model"]["tracker"], "overrides": TUNED}
-    assert dict(meta.tracker) == {**source["config"]["model"]["tracker"], **TUNED}
+    # the recipe's tracker settings as trained (relative paths only: the bundle moves with the checkout)
+    assert dict(meta.tracker) == source["config"]["model"]["tracker"] and "retuned" not in source
+    assert not source["checkpoint"].startswith("/")
+    # the backbone started from the pinned offline ImageNet weights, recorded by name and hash
+    backbone = source["pretrained"]["model.backbone"]
+    assert backbone["source"] == "mobilenet_v2" and backbone["sha256"] == MOBILENET_V2_SHA256
+    assert backbone["initialised"] == 0, "every backbone tensor came from the weights file"
     config = source["config"]
     assert source["step"] == config["trainer"]["max_steps"] and source["seed"] == config["seed"]
     assert source["data"] == config["data"] and source["train_seconds"] > 0
@@ -73,4 +76,4 @@ def test_track_cli_runs_the_shipped_bundle(tmp_path, subprocess_env):
     assert proc.returncode == 0, proc.stderr[-3000:]
     boxes = np.loadtxt(tmp_path / "out" / "boxes.txt", delimiter=",")
     assert boxes.shape == (len(seq), 4) and np.allclose(boxes[0], seq.boxes[0], atol=0.06)
-    assert json.loads((SHIPPED / "bundle.json").read_text())["family"] == "siamfc"
+    assert json.loads((SHIPPED / "bundle.json").read_text())["family"] == "siamfc_mobilenetv2"

@@ -17,7 +17,9 @@ net:
   neck:
     _target_: siamtrack.models.necks.AdjustNeck
     _partial_: true         # SiamFC passes the backbone's channels
-    out_channels: 64        # 1x1 conv + BN to this width
+    out_channels: 64        # 1x1 conv (+ BN) to this width; null: no conv, the backbone's features as they are
+    norm: true              # BatchNorm after the conv (pysot)
+    identity_init: false    # true: the conv starts as the identity (needs out_channels = the backbone's, norm false)
     template_crop: 8        # centre 8x8 of the 16x16 template map (127 px); a 255 search crop gives 25x25
   head:
     _target_: siamtrack.models.heads.XCorr
