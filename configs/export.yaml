@@ -1,5 +1,5 @@
 # siamtrack-export: checkpoint -> bundle folder for the torch-free runtime.
-#   siamtrack-export checkpoint=runs/demo/checkpoints/step_00001600.pt output=exported/demo   (make demo's last)
+#   siamtrack-export checkpoint=runs/demo/checkpoints/step_00000400.pt output=exported/demo   (make demo's last)
 #   siamtrack-export checkpoint=... output=exported/demo_int8 quantize=int8
 #   siamtrack-export bundle=exported/demo output=exported/demo_wi03 +tracker.window_influence=0.3  (no checkpoint:
 #       the graphs copied, the tracker settings replaced, source.retuned records them)

@@ -1,8 +1,8 @@
 """The README's main job: train the demo tracker, export it, track a clip, evaluate on three benchmarks.
 
 Steps (each prints what it did):
-  1. ``siamtrack-train experiment=demo``: the demo recipe from scratch
-     (``configs/experiment/demo.yaml``; the README says how it was chosen),
+  1. ``siamtrack-train experiment=demo``: the demo recipe (ImageNet MobileNetV2, a trained adjust layer)
+     (``configs/experiment/demo.yaml``; docs/recipes.md says how it was chosen),
      with the held-out validation metric before and after training;
   2. ``siamtrack-export`` of the trained checkpoint (parity-checked);
   3. ``siamtrack-track`` on a synthetic clip written to disk as frames;

@@ -10,7 +10,7 @@ difference with the percentile-bootstrap 95 % interval of
 Usage::
 
     python scripts/paired_intervals.py outputs/eval/A/sequences.csv outputs/eval/B/sequences.csv \\
-        --reference siamfc_photo [--metric auc]
+        --reference siamfc_mobilenetv2 [--metric auc]
 """
 
 from __future__ import annotations

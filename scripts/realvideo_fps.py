@@ -11,7 +11,7 @@ relative to the first.
 
 Usage::
 
-    python scripts/realvideo_fps.py --bundle exported/siamfc_photo --baseline nanotrack \\
+    python scripts/realvideo_fps.py --bundle exported/siamfc_mobilenetv2 --baseline nanotrack \\
         --nanotrack-dir ../shared/peers/nanotrack_v2 [--split val] [--threads 2]
 """
 

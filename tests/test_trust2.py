@@ -380,7 +380,7 @@ def bundle_with_external_data(folder: Path) -> Path:
     """The shipped bundle with template.onnx's weights moved to ``w.bin`` beside it (hash of the .onnx recorded)."""
     import shutil
 
-    bundle = Path(shutil.copytree(ROOT / "exported/siamfc_photo", folder))
+    bundle = Path(shutil.copytree(ROOT / "exported/siamfc_mobilenetv2", folder))
     model = onnx.load(str(bundle / "template.onnx"))
     onnx.save_model(model, str(bundle / "template.onnx"), save_as_external_data=True, all_tensors_to_one_file=True,
                     location="w.bin", size_threshold=0)
@@ -728,11 +728,11 @@ def test_bad_pixels_are_caught_where_pairs_are_made_naming_the_source():
 
 # ------------------------------------------------ the TraX server survives its clients
 def trax_server(*args: str, env: dict | None = None) -> subprocess.Popen:
-    """``siamtrack-trax bundle=exported/siamfc_photo`` with its address space capped (a regression that spins
+    """``siamtrack-trax bundle=exported/siamfc_mobilenetv2`` with its address space capped (a regression that spins
     and grows fails fast instead of taking the machine's memory)."""
     pytest.importorskip("trax", reason="optional TraX support (pip install 'siamtrack[trax]')")
     return subprocess.Popen([PYTHON, "-c", CAP + "from siamtrack.cli.trax import main; main()",
-                             f"bundle={ROOT / 'exported/siamfc_photo'}", "threads=1", *args], cwd=ROOT,
+                             f"bundle={ROOT / 'exported/siamfc_mobilenetv2'}", "threads=1", *args], cwd=ROOT,
                             env={**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1", **(env or {})},
                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
 
