@@ -20,14 +20,15 @@ def curve_module(monkeypatch):
     # Two short clips per benchmark and NCC only, so the test takes seconds; the code path is the real one.
     monkeypatch.setitem(demo.BENCHMARKS, "synthetic", dict(seed=5, num_sequences=2, length=8))
     monkeypatch.setitem(demo.BENCHMARKS, "photos", dict(split="val", seed=5, num_sequences=2, length=8))
+    monkeypatch.delitem(demo.BENCHMARKS, "realvideo")  # decoded camera footage: minutes, not seconds
     monkeypatch.delitem(demo.BASELINES, "mil")
     return learning_curve
 
 
 def run(module, monkeypatch, out: Path, *extra: str) -> dict:
     monkeypatch.setattr(sys, "argv", ["learning_curve.py", "--seeds", "0", "--points", "2", "--out", str(out),
-                                      *extra, "--", "trainer.max_steps=4", "model.net.backbone.width=0.25",
-                                      "data.search_size=191", "trainer.batch_size=2", "trainer.num_workers=0"])
+                                      *extra, "--", "trainer.max_steps=4", "data.search_size=191",
+                                      "trainer.batch_size=2", "trainer.num_workers=0"])
     module.main()
     return json.loads((out / "curve.json").read_text())
 
@@ -46,7 +47,7 @@ def test_curve_points_minutes_provenance_and_reuse(curve_module, monkeypatch, tm
 
     # bundle.json records where the weights came from (plain data copied from the checkpoint)
     source = json.loads((tmp_path / "bundles" / "seed0_step_00000004" / "bundle.json").read_text())["source"]
-    assert source["step"] == 4 and source["seed"] == 0 and source["family"] == "siamfc"
+    assert source["step"] == 4 and source["seed"] == 0 and source["family"] == "siamfc_mobilenetv2"
     assert source["train_seconds"] == pytest.approx(points[1]["minutes"] * 60, abs=0.1)
     assert source["config"]["trainer"]["max_steps"] == 4
     assert source["data"]["search_size"] == 191  # trained on 191 px crops, tracking at 255 as siamtrack-export

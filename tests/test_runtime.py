@@ -308,8 +308,8 @@ NO_TORCH_CHILD = textwrap.dedent("""
     try:
         load_tracker(sys.argv[1], backend="torch", model=None)
         raise AssertionError("the torch backend loaded without torch")
-    except ImportError as err:
-        assert "torch is blocked" in str(err), err
+    except ValueError as err:  # one message naming the backend, why it cannot load and what to install
+        assert "backend 'torch' cannot be loaded: torch is blocked" in str(err) and "pip install" in str(err), err
     print("NO_TORCH_OK", box.round(1).tolist(), len(run.boxes))
 """)
 
