@@ -53,6 +53,8 @@ def test_bundle_records_how_it_was_trained_and_tuned(name, seed):
     # trained on the photo benchmark's train split only: its eval photos were never seen
     sources = config["data"]["train"]["sources"]
     assert config["data"]["images_root"] == "skimage:train" and "images" in sources
+    # the real-video clips are for validation and evaluation only
+    assert not any("realvideo" in json.dumps(value) for value in sources.values())
     assert not set(PHOTO_SPLITS["eval"]) & set(PHOTO_SPLITS["train"])
 
 

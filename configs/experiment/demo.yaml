@@ -1,15 +1,15 @@
 # @package _global_
 # The README's demo: SiamFC on ImageNet MobileNetV2 features (blocks 0-6, 32 channels at stride 8, frozen,
-# BatchNorm in eval mode), a 1x1 adjust layer started as the identity and trained for a few minutes on 2 CPU
+# BatchNorm in eval mode), a 1x1 adjust layer started as the identity and trained for about 80 s on 2 CPU
 # cores with a small learning rate, on half procedural pairs and half objects cut from the train split of
 # scikit-image's photos (data=mix). The template is never updated online.
 #
-# Chosen on validation suites only, two of them real (docs/recipes.md has the tables): synthetic v1 and v2
-# seed 3 (12 clips x 60 frames each), the photo benchmark's val split seed 3 (24 x 50) and the real-video
-# benchmark's val split (10 clips, 764 frames of camera footage). Without any training these features
-# already beat every network siamtrack trained from random weights; what training adds on top is inside the
-# noise at this budget (2 seeds), so the recipe keeps the layer that trains small and starts it where the
-# untrained tracker is.
+# Chosen on validation suites only, camera footage among them (docs/recipes.md has the tables): synthetic v1, v2
+# at seed 3 (12 clips x 60 frames each), the photo benchmark's val split seed 3 (24 x 50) and the real-video
+# benchmark's val split (10 clips, 764 frames of camera footage). On the real clips these features, without
+# any training, already beat every network siamtrack trained from random weights (the AlexNet bundles: 0.36
+# and 0.42 there, against 0.52); what training adds on top is inside the noise at this budget (2 seeds), so
+# the recipe keeps the layer that trains small and starts it where the untrained tracker is.
 defaults:
   - override /model: siamfc_mobilenetv2
   - override /data: mix
