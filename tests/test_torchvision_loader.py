@@ -1,4 +1,4 @@
-"""A torchvision that cannot load (a CUDA build beside a CPU torch): SiamFC still trains, the rest says why."""
+"""A torchvision that cannot load (a CUDA build beside a CPU torch): SiamFC still trains and exports, the rest says why."""
 
 from __future__ import annotations
 
@@ -29,6 +29,9 @@ try:
 except TorchvisionUnavailable as exc:
     out["load"] = str(exc)
 out["siamfc_steps"] = trainer().fit()["step"]  # experiment=tiny: images_every=0
+from siamtrack.engine.checkpoint import find_latest
+from siamtrack.export.bundle_from_checkpoint import export_checkpoint
+export_checkpoint(find_latest(sys.argv[1] + "/0/checkpoints"), sys.argv[1] + "/bundle")  # head type from its task
 out["imported"] = "torchvision" in sys.modules
 for key, overrides in (("images", ["trainer.images_every=500"]), ("siamrpn", ["model=siamrpn"])):
     try:

@@ -10,20 +10,29 @@ from __future__ import annotations
 
 import importlib
 import pkgutil
+from collections.abc import Collection
 
 from siamtrack.engine.tasks.base import Batch, NonFiniteLossError, Task, check_finite
 
 __all__ = ["Batch", "NonFiniteLossError", "Task", "check_finite", "task_classes", "task_head_type"]
 
 
-def task_classes() -> dict[str, type[Task]]:
+def task_classes(modules: Collection[str] | None = None) -> dict[str, type[Task]]:
     """Every :class:`Task` class defined so far, by ``<module>.<qualified name>``.
 
-    This package's modules are imported first (a fixed list: its files); a plugin's tasks are
-    there once the plugin is loaded. Nothing is imported by a name given here.
+    This package's modules are imported first (a fixed list: its files), all of them or only those
+    in ``modules``; a plugin's tasks are there once the plugin is loaded. Nothing is imported by a
+    name given here.
+
+    Args:
+        modules: Import only these of this package's modules (others named are ignored); ``None``:
+            every one. The SiamFC families' paths never import :mod:`~siamtrack.engine.tasks.rpn`,
+            which needs torchvision.
     """
     for module in pkgutil.iter_modules(__path__):
-        importlib.import_module(f"{__name__}.{module.name}")
+        name = f"{__name__}.{module.name}"
+        if modules is None or name in modules:
+            importlib.import_module(name)
     found: dict[str, type[Task]] = {}
     todo = [Task]
     while todo:
@@ -36,7 +45,11 @@ def task_classes() -> dict[str, type[Task]]:
 def task_head_type(target: str) -> str | None:
     """The ``head_type`` of the task class a stored ``model.task._target_`` names exactly, or ``None``.
 
-    For data read from a checkpoint: the name is only compared with :func:`task_classes`, never imported.
+    For data read from a checkpoint: the name is only compared with :func:`task_classes`, never
+    imported; of this package's own modules only the one the name starts with is loaded.
     """
-    cls = task_classes().get(target) if isinstance(target, str) else None
+    if not isinstance(target, str):
+        return None
+    prefixes = {target.rsplit(".", depth)[0] for depth in range(1, target.count(".") + 1)}
+    cls = task_classes(prefixes).get(target)
     return cls.head_type or None if cls is not None else None
